@@ -1,0 +1,185 @@
+"""Typed, strict loading of TOML data into frozen dataclasses.
+
+Every data file of the package (body parameters, CPG parameters, loop couplings, task weights,
+impairment profiles, agent configs) goes through :func:`from_mapping`, so all of them share one set of
+rules:
+
+* an unknown key is an error that names the key and lists the valid ones;
+* a missing key (a field without a default) is an error that names it;
+* values are type-checked against the dataclass annotations (``float`` accepts ``int``, ``bool`` does
+  not accept numbers, tuples are checked element by element, nested dataclasses recurse);
+* nothing is evaluated: the files are plain data.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A data file or mapping does not match the dataclass it is parsed into."""
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
+
+
+def _convert(value: Any, tp: Any, where: str) -> Any:
+    """Check ``value`` against the annotation ``tp`` and return it in canonical form."""
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if tp is Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _convert(value, arg, where)
+            except ConfigError as exc:
+                errors.append(str(exc))
+        raise ConfigError(f"{where}: expected {_type_name(tp)}, got {value!r}")
+    if origin is typing.Literal:
+        if value not in args:
+            raise ConfigError(f"{where}: expected one of {list(args)}, got {value!r}")
+        return value
+    if dataclasses.is_dataclass(tp):
+        if isinstance(value, tp):
+            return value
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{where}: expected a table for {tp.__name__}, got {value!r}")
+        return from_mapping(tp, value, where=where)
+    if origin is tuple:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{where}: expected an array, got {value!r}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(f"{where}: expected an array of length {len(args)}, got {len(value)}")
+        return tuple(_convert(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
+    if origin in (dict, Mapping) or tp is dict:
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{where}: expected a table, got {value!r}")
+        vt = args[1] if len(args) == 2 else Any
+        return {str(k): _convert(v, vt, f"{where}.{k}") for k, v in value.items()}
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        return value
+    raise TypeError(f"{where}: unsupported annotation {tp!r}")  # a programming error, not bad input
+
+
+def from_mapping(cls: type[T], data: Mapping[str, Any], *, where: str | None = None) -> T:
+    """Build the (frozen) dataclass ``cls`` from ``data``, strictly.
+
+    Args:
+        cls: the dataclass type.
+        data: a mapping, usually a parsed TOML table.
+        where: a label for error messages (file name and table path).
+
+    Raises:
+        ConfigError: on unknown keys, missing keys or values of the wrong type; the message names the key.
+    """
+    where = where or cls.__name__
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{where}: expected a table, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {unknown}; valid keys are {sorted(fields)}")
+    kwargs = {}
+    for name, field in fields.items():
+        if name in data:
+            kwargs[name] = _convert(data[name], hints[name], f"{where}.{name}")
+        elif field.default is dataclasses.MISSING and field.default_factory is dataclasses.MISSING:
+            raise ConfigError(f"{where}: missing key '{name}'")
+    try:
+        return cls(**kwargs)
+    except (ValueError, TypeError) as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        raise ConfigError(f"{where}: {exc}") from exc
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Parse a TOML file; a syntax error names the file."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: invalid TOML: {exc}") from exc
+
+
+def load_toml(cls: type[T], path: str | Path, *, table: str | None = None) -> T:
+    """Load ``path`` (or one of its top-level tables) into the dataclass ``cls``."""
+    data = read_toml(path)
+    where = Path(path).name
+    if table is not None:
+        if table not in data:
+            raise ConfigError(f"{where}: missing table [{table}]")
+        data = data[table]
+        where = f"{where}[{table}]"
+    return from_mapping(cls, data, where=where)
+
+
+def override(obj: T, updates: Mapping[str, Any], *, where: str | None = None) -> T:
+    """Return a copy of the dataclass ``obj`` with dotted-key ``updates`` applied and re-validated.
+
+    ``override(cfg, {"ppo.learning_rate": 1e-4, "total_timesteps": 4096})``. Unknown keys are errors.
+    """
+    where = where or type(obj).__name__
+    data = to_dict(obj)
+    for dotted, value in updates.items():
+        node = data
+        parts = dotted.split(".")
+        for part in parts[:-1]:
+            if not isinstance(node, dict) or part not in node:
+                raise ConfigError(f"{where}: unknown key '{dotted}'")
+            node = node[part]
+        if not isinstance(node, dict) or parts[-1] not in node:
+            raise ConfigError(f"{where}: unknown key '{dotted}'")
+        node[parts[-1]] = value
+    return from_mapping(type(obj), data, where=where)
+
+
+def to_dict(obj: Any) -> Any:
+    """Dataclass → plain dict/list tree (TOML/JSON friendly; tuples become lists)."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init}
+    if isinstance(obj, tuple | list):
+        return [to_dict(v) for v in obj]
+    if isinstance(obj, dict):
+        return {k: to_dict(v) for k, v in obj.items()}
+    return obj
+
+
+def require_finite(where: str, value: float) -> None:
+    """Raise ``ConfigError`` if ``value`` is not a finite number."""
+    if not math.isfinite(value):
+        raise ConfigError(f"{where}: must be finite, got {value!r}")
