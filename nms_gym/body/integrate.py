@@ -1,0 +1,141 @@
+"""Fixed-step integration of gait2de.
+
+**Scheme (default ``method="ros2"``).** gait2de is stiff: at low activation a taut muscle's CE length relaxes
+with time constants near 30 µs, so explicit RK4 needs steps of 0.5 ms (it is marginal at 1 ms and fails at
+2 ms). We use the two-stage linearly implicit Rosenbrock method ROS2 (Verwer, Spee, Blom & Hundsdorfer 1999,
+SIAM J. Sci. Comput. 20:1456) with ``W = I - γ h J_d``, γ = 1 + 1/√2, where ``J_d`` is diagonal and non-zero
+only in the 16 CE-length rows: each muscle's scalar ∂(dLce/dt)/∂Lce, computed analytically inside the
+kernel. ROS2 is second order for *any* W, so the CE lengths are treated implicitly (L-stable for their fast
+modes) while the multibody, activation (and, in the closed loop, neural) states stay explicit. Two model
+evaluations per step; no Newton iteration, no linear solve. The excitations are evaluated at both ends of
+the step (``u(t_n)`` in stage 1, ``u(t_n + h)`` in stage 2).
+
+Accuracy on the trunk-fixed hip swing (see ``benchmarks/bench_body.py`` and ``tests/test_body_integrate.py``):
+the default step ``DEFAULT_DT`` keeps every joint angle within 0.01 rad of a 10× finer reference over 3 s.
+``method="rk4"`` (classical Runge–Kutta) is available for comparison and needs ``dt <= 0.5e-3``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from . import _kernels as K
+from . import layout
+from .model import Gait2de
+
+DEFAULT_DT = 2e-3  # s, ROS2 step
+METHODS = {"ros2": K.METHOD_ROS2, "rk4": K.METHOD_RK4}
+_CHUNK_STEPS = 4096
+
+
+class SimulationDiverged(RuntimeError):
+    """The state became non-finite. ``time`` (s) is the start of the failed step; ``state`` the last finite state."""
+
+    def __init__(self, message: str, time: float, state: np.ndarray, entries: list[str]):
+        super().__init__(message)
+        self.time = time
+        self.state = state
+        self.entries = entries
+
+
+def simulate(
+    model: Gait2de,
+    x0: np.ndarray,
+    excitation: Callable[[float], np.ndarray],
+    t_end: float,
+    sample_dt: float = 0.01,
+    *,
+    dt: float | None = None,
+    method: str = "ros2",
+    loads: Callable[[float], np.ndarray] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Simulate ``model`` from ``x0`` under ``excitation(t) -> (16,)`` for ``t_end`` seconds.
+
+    Args:
+        model: the body (free or with a held trunk).
+        x0: initial state (50,).
+        excitation: callable of time (s) returning the 16 excitations.
+        t_end: duration (s); must be a multiple of ``sample_dt``.
+        sample_dt: output sampling interval (s).
+        dt: integrator step (s); default ``DEFAULT_DT`` for ROS2, 0.5 ms for RK4. It is reduced so that it
+            divides ``sample_dt`` exactly.
+        method: ``"ros2"`` (default, stiff-aware) or ``"rk4"``.
+        loads: optional callable of time returning the 9 external loads M.
+
+    Returns:
+        ``t`` (K,) with t[0] = 0 and t[-1] = t_end, and ``X`` (K, 50), the states at those times.
+
+    Raises:
+        ValueError: bad arguments (naming the argument).
+        SimulationDiverged: the state became non-finite; the message gives the time and offending entries.
+    """
+    if not isinstance(model, Gait2de):
+        raise TypeError(f"model: expected Gait2de, got {type(model).__name__}")
+    if method not in METHODS:
+        raise ValueError(f"method: expected one of {sorted(METHODS)}, got {method!r}")
+    x = np.array(x0, dtype=np.float64)
+    if x.shape != (layout.NSTATES,):
+        raise ValueError(f"x0: expected shape (50,), got {x.shape}")
+    if not np.all(np.isfinite(x)):
+        bad = [layout.STATE_NAMES[i] for i in np.flatnonzero(~np.isfinite(x))]
+        raise ValueError(f"x0: non-finite values in entries {bad}")
+    for name, val in (("t_end", t_end), ("sample_dt", sample_dt)):
+        if not (np.isfinite(val) and val > 0):
+            raise ValueError(f"{name}: expected a positive finite number of seconds, got {val!r}")
+    nsamp = round(t_end / sample_dt)
+    if abs(nsamp * sample_dt - t_end) > 1e-9 * max(1.0, t_end):
+        raise ValueError(f"t_end: must be a multiple of sample_dt={sample_dt}, got {t_end}")
+    if dt is None:
+        dt = DEFAULT_DT if method == "ros2" else 0.5e-3
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt: expected a positive finite step in seconds, got {dt!r}")
+    nsub = max(1, int(np.ceil(sample_dt / dt - 1e-9)))
+    h = sample_dt / nsub
+    if model.fixed_trunk is not None:
+        x[layout.TRUNK_Q] = model.fixed_trunk
+        x[layout.TRUNK_QDOT] = 0.0
+    mcode = METHODS[method]
+    per_step = 1 if mcode == K.METHOD_ROS2 else 2  # input samples per step
+
+    XS = np.empty((nsamp + 1, layout.NSTATES))
+    XS[0] = x
+    total = nsamp * nsub
+    done = 0
+    has_m = loads is not None
+    while done < total:
+        n = min(_CHUNK_STEPS - _CHUNK_STEPS % nsub, total - done)
+        times = (done + np.arange(n * per_step + 1) / per_step) * h
+        UT = _tabulate("excitation", excitation, times, layout.NMUS)
+        MT = _tabulate("loads", loads, times, layout.NDOF) if has_m else np.zeros((1, layout.NDOF))
+        bad = K.simulate_body(x, UT, MT, has_m, model.packed, h, n, nsub, mcode, XS, done // nsub)
+        if bad >= 0:
+            t_fail = (done + bad) * h
+            out = model.dynamics(x, UT[bad * per_step], MT[bad * per_step] if has_m else None)
+            rates = np.abs(out.xdot)
+            worst = [layout.STATE_NAMES[i] for i in np.argsort(rates)[::-1][:5]]
+            raise SimulationDiverged(
+                f"simulate: state became non-finite in the step starting at t = {t_fail:.6f} s (dt = {h:g} s, "
+                f"method {method}); fastest-changing entries of the last finite state: {worst}",
+                t_fail,
+                x.copy(),
+                worst,
+            )
+        done += n
+    t = np.arange(nsamp + 1) * sample_dt
+    t[-1] = t_end
+    return t, XS
+
+
+def _tabulate(name: str, fn: Callable[[float], np.ndarray], times: np.ndarray, width: int) -> np.ndarray:
+    table = np.empty((times.shape[0], width))
+    for i, t in enumerate(times):
+        row = np.asarray(fn(float(t)), dtype=np.float64)
+        if row.shape != (width,):
+            raise ValueError(f"{name}: expected the callable to return shape ({width},), got {row.shape} at t = {t}")
+        table[i] = row
+    if not np.all(np.isfinite(table)):
+        i = int(np.flatnonzero(~np.all(np.isfinite(table), axis=1))[0])
+        raise ValueError(f"{name}: non-finite value returned at t = {times[i]}")
+    return table

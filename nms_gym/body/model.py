@@ -1,0 +1,213 @@
+"""The gait2de model object: validated, batched access to the compiled dynamics."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from . import _kernels as K
+from . import layout
+from .params import S_FIXED, S_TRUNK, Gait2deParams
+
+
+class DynamicsOutput(NamedTuple):
+    """Outputs of :meth:`Gait2de.dynamics`, each with the leading shape of the inputs.
+
+    Attributes:
+        xdot: (..., 50) state derivative [qdot; qddot; dLce/dt in Lceopt/s; da/dt].
+        grf: (..., 6) R Fx, Fy (N), Mz (N m), L Fx, Fy, Mz; heel and toe points only, Mz about the global origin.
+        stick: (..., 20) x, y (m) of ``layout.STICK_NAMES``.
+        muscle_forces: (..., 16) SEE force (N), may be slightly negative (1 N/m linear term).
+        joint_moments: (..., 6) total moment on each joint DOF (N m): passive + muscles (+ M).
+    """
+
+    xdot: np.ndarray
+    grf: np.ndarray
+    stick: np.ndarray
+    muscle_forces: np.ndarray
+    joint_moments: np.ndarray
+
+
+class Gait2de:
+    """Van den Bogert's gait2de: a sagittal 9-DOF, 7-segment, 16-muscle body (75 kg, 1.8 m).
+
+    Args:
+        params: model parameters (default: the original, ``Gait2deParams.default()``).
+        fixed_trunk: ``(x, y, angle)`` (m, m, rad) to hold the trunk there: the trunk coordinates are taken from
+            this tuple (whatever ``x`` holds), their speeds and accelerations are 0, gravity acts on the free
+            legs and ``xdot`` has zeros in the trunk rows. ``None`` (default) = free body.
+
+    The state, input and output layout is documented in :mod:`nms_gym.body.layout`:
+    ``x = [q(9), qdot(9), Lce/Lceopt(16), a(16)]``, ``u`` (16) excitations, ``M`` (9) optional loads.
+    """
+
+    nx = layout.NSTATES
+    nu = layout.NMUS
+
+    def __init__(self, params: Gait2deParams | None = None, *, fixed_trunk: tuple[float, float, float] | None = None):
+        self.params = Gait2deParams.default() if params is None else params
+        if not isinstance(self.params, Gait2deParams):
+            raise TypeError(f"params: expected Gait2deParams, got {type(self.params).__name__}")
+        packed = self.params.pack()
+        if fixed_trunk is not None:
+            ft = np.asarray(fixed_trunk, dtype=np.float64)
+            if ft.shape != (3,) or not np.all(np.isfinite(ft)):
+                raise ValueError(f"fixed_trunk: expected three finite numbers (x m, y m, angle rad), got {fixed_trunk!r}")
+            packed[S_FIXED] = 1.0
+            packed[S_TRUNK : S_TRUNK + 3] = ft
+            fixed_trunk = (float(ft[0]), float(ft[1]), float(ft[2]))
+        self.fixed_trunk = fixed_trunk
+        self.packed = packed
+        self.packed.setflags(write=False)
+        self._zeros_m = np.zeros((1, 9))
+
+    def __repr__(self) -> str:
+        ft = "" if self.fixed_trunk is None else f", fixed_trunk={self.fixed_trunk}"
+        return f"Gait2de(params=<{'default' if self.params == Gait2deParams.default() else 'custom'}>{ft})"
+
+    def with_params(self, params: Gait2deParams) -> Gait2de:
+        """The same model (same trunk option) with other parameters."""
+        return Gait2de(params, fixed_trunk=self.fixed_trunk)
+
+    # ------------------------------------------------------------------------------------------------------------
+    def dynamics(self, x: np.ndarray, u: np.ndarray, M: np.ndarray | None = None) -> DynamicsOutput:
+        """Evaluate the model: x (..., 50), u (..., 16), M (..., 9) or None. Leading shapes must match.
+
+        Raises:
+            ValueError: wrong shapes (naming the argument and the expected shape) or non-finite inputs.
+        """
+        x = np.asarray(x, dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
+        if x.shape == (50,) and u.shape == (16,) and M is None:  # fast path: one state, no loads
+            out = np.empty(K.NOUT)
+            if K.dyn_one(x, u, self._zeros_m[0], False, self.packed, out, out, False) != 0:
+                _raise_nonfinite(x, u, None)
+            return DynamicsOutput(out[:50], out[50:56], out[56:76], out[76:92], out[92:98])
+        if x.ndim == 1 and u.ndim == 1 and (M is None or np.ndim(M) == 1):
+            _check_shape("x", x, (layout.NSTATES,))
+            _check_shape("u", u, (layout.NMUS,))
+            has_m = M is not None
+            m = np.asarray(M, dtype=np.float64) if has_m else self._zeros_m[0]
+            if has_m:
+                _check_shape("M", m, (layout.NDOF,))
+            out = np.empty(K.NOUT)
+            if K.dyn_one(x, u, m, has_m, self.packed, out, out[:16], False) != 0:
+                _raise_nonfinite(x, u, m if has_m else None)
+            return _split(out)
+        lead = x.shape[:-1]
+        _check_shape("x", x, (*lead, layout.NSTATES))
+        _check_shape("u", u, (*lead, layout.NMUS))
+        has_m = M is not None
+        n = int(np.prod(lead))
+        X = np.ascontiguousarray(x).reshape(n, layout.NSTATES)
+        U = np.ascontiguousarray(u).reshape(n, layout.NMUS)
+        if has_m:
+            m = np.asarray(M, dtype=np.float64)
+            _check_shape("M", m, (*lead, layout.NDOF))
+            MM = np.ascontiguousarray(m).reshape(n, layout.NDOF)
+        else:
+            MM = self._zeros_m
+        out = np.empty((n, K.NOUT))
+        bad = K.dyn_batch(X, U, MM, has_m, self.packed, out, out[:, :16], False)
+        if bad >= 0:
+            _raise_nonfinite(X[bad], U[bad], MM[bad] if has_m else None, index=np.unravel_index(bad, lead))
+        return _split(out.reshape(*lead, K.NOUT))
+
+    def lce_jacobian_diagonal(self, x: np.ndarray, u: np.ndarray, M: np.ndarray | None = None) -> np.ndarray:
+        """d(dLce_i/dt)/dLce_i (1/s) for each muscle at one state: the scalar Jacobians the integrator uses."""
+        x = np.asarray(x, dtype=np.float64)
+        u = np.asarray(u, dtype=np.float64)
+        _check_shape("x", x, (layout.NSTATES,))
+        _check_shape("u", u, (layout.NMUS,))
+        has_m = M is not None
+        m = np.asarray(M, dtype=np.float64) if has_m else self._zeros_m[0]
+        out = np.empty(K.NOUT)
+        jd = np.empty(layout.NMUS)
+        if K.dyn_one(x, u, m, has_m, self.packed, out, jd, True) != 0:
+            _raise_nonfinite(x, u, m if has_m else None)
+        return jd
+
+    # ------------------------------------------------------------------------------------------------------------
+    def equilibrium_lce(self, q: np.ndarray, a: np.ndarray | float = 0.0) -> np.ndarray:
+        """Normalised CE lengths (16) at which every muscle is isometric (dLce/dt = 0) at posture q and activation a.
+
+        Solves F_SEE(Lce) = a F_iso(Lce) + F_PEE(Lce) per muscle by bisection on [0.1, 3] Lceopt.
+        """
+        q = np.asarray(q, dtype=np.float64)
+        _check_shape("q", q, (layout.NDOF,))
+        a = np.broadcast_to(np.asarray(a, dtype=np.float64), (layout.NMUS,))
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(a))):
+            raise ValueError("equilibrium_lce: q and a must be finite")
+        x = np.zeros(layout.NSTATES)
+        x[layout.Q] = q
+        x[layout.ACT] = a
+        u = np.asarray(a, dtype=np.float64).copy()
+        lo = np.full(layout.NMUS, 0.1)
+        hi = np.full(layout.NMUS, 3.0)
+        # dLce/dt decreases through zero as Lce grows (tendon slackens, PEE stretches)
+        for _ in range(70):
+            mid = 0.5 * (lo + hi)
+            x[layout.LCE] = mid
+            v = self.dynamics(x, u).xdot[layout.LCE]
+            lo = np.where(v > 0.0, mid, lo)
+            hi = np.where(v > 0.0, hi, mid)
+        return 0.5 * (lo + hi)
+
+    def initial_state(
+        self, q: np.ndarray | None = None, qdot: np.ndarray | None = None, a: np.ndarray | float = 0.0
+    ) -> np.ndarray:
+        """A 50-state with muscles in isometric equilibrium at posture ``q`` (default: standing with all angles 0,
+        knees at the -5 deg limit... see below) and activation ``a``.
+
+        Default ``q``: for a held trunk, the held trunk coordinates with legs hanging (hip 0, knee -0.1 rad,
+        ankle 0); for a free body, standing with hip height 0.9538 m (heel and toe on the ground) and the same
+        joint angles. ``qdot`` defaults to zeros (trunk speeds are always zero for a held trunk).
+        """
+        if q is None:
+            q = np.array([0.0, 0.9538, 0.0, 0.0, -0.1, 0.0, 0.0, -0.1, 0.0])
+            if self.fixed_trunk is not None:
+                q[:3] = self.fixed_trunk
+            else:
+                q[1] = 0.441 * np.cos(0.0) + 0.4428 * np.cos(0.1) + 0.07
+        q = np.asarray(q, dtype=np.float64).copy()
+        _check_shape("q", q, (layout.NDOF,))
+        if self.fixed_trunk is not None:
+            q[:3] = self.fixed_trunk
+        x = np.zeros(layout.NSTATES)
+        x[layout.Q] = q
+        if qdot is not None:
+            qd = np.asarray(qdot, dtype=np.float64)
+            _check_shape("qdot", qd, (layout.NDOF,))
+            x[layout.QDOT] = qd
+            if self.fixed_trunk is not None:
+                x[layout.TRUNK_QDOT] = 0.0
+        x[layout.ACT] = np.broadcast_to(a, (layout.NMUS,))
+        x[layout.LCE] = self.equilibrium_lce(q, a)
+        return x
+
+
+def _split(out: np.ndarray) -> DynamicsOutput:
+    return DynamicsOutput(
+        out[..., K.O_XDOT : K.O_GRF],
+        out[..., K.O_GRF : K.O_STICK],
+        out[..., K.O_STICK : K.O_FORCE],
+        out[..., K.O_FORCE : K.O_MOM],
+        out[..., K.O_MOM : K.NOUT],
+    )
+
+
+def _check_shape(name: str, arr: np.ndarray, shape: tuple[int, ...]) -> None:
+    if arr.shape != shape:
+        lead = shape[:-1]
+        want = f"({', '.join(map(str, lead))}{', ' if lead else ''}{shape[-1]})" if lead else f"({shape[-1]},)"
+        raise ValueError(f"{name}: expected shape {want}, got {arr.shape}")
+
+
+def _raise_nonfinite(x: np.ndarray, u: np.ndarray, m: np.ndarray | None, index: tuple | None = None) -> None:
+    where = "" if index is None else f" at batch index {tuple(int(i) for i in index)}"
+    for name, arr, names in (("x", x, layout.STATE_NAMES), ("u", u, layout.MUSCLE_NAMES), ("M", m, layout.LOAD_NAMES)):
+        if arr is not None and not np.all(np.isfinite(arr)):
+            bad = [names[i] for i in np.flatnonzero(~np.isfinite(arr))]
+            raise ValueError(f"{name}: non-finite values{where} in entries {bad}")
+    raise ValueError(f"non-finite input{where}")  # pragma: no cover
