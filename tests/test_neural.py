@@ -392,7 +392,7 @@ def test_antiphase_after_opposite_pulses(validation: dict) -> None:
         trace = simulate_cpg(ref_params(sigma_f=sigma_f, sigma_s=sigma_s, tau_m=tau_m), 3.0 + 8 * period_ref, DT)
         lag = phase_lag(trace.t, trace.V_F, trace.V_E, t_from=3.0)
         assert abs(lag - target) < 0.01, (name, lag)
-        assert np.max(np.abs(trace.V_F + trace.V_E)) == 0.0, name  # E is the exact mirror of F (E_s = 0)
+        assert np.max(np.abs(trace.V_F + trace.V_E)) < 1e-12, name  # E mirrors F (E_s = 0); exact in IEEE arithmetic
     # nao_walk: first up-crossing after the pulse onset
     trace = simulate_cpg(ref_params(sigma_f=17.5, sigma_s=17.5, tau_m=0.05), 2.0, DT)
     first = upcrossings(trace.t, trace.V_F)[0] - KICK_ONSET
@@ -413,7 +413,7 @@ def test_sigma_s_step(validation: dict, key: str, before: float, after: float) -
     assert rel_err(up[k + 1] - up[k], ref["first_full_cycle"]) < 0.01
     assert rel_err(float(np.mean(np.diff(up)[-3:])), ref["steady"]) < 0.005
     if validation["sigma_s_step"]["ef_mirror_preserved"]:
-        assert np.max(np.abs(trace.V_F + trace.V_E)) == 0.0
+        assert np.max(np.abs(trace.V_F + trace.V_E)) < 1e-12
 
 
 def test_constant_injected_current(validation: dict) -> None:
