@@ -20,7 +20,9 @@ def _columns(header, data, prefix, n):
 def cases(reference_vectors):
     header, data, names = reference_vectors
     has_m = data[:, header.index("has_M")] == 1
-    x = np.hstack([_columns(header, data, p, 9) for p in ("q_", "qd_")] + [_columns(header, data, p, 16) for p in ("Lce_", "a_")])
+    x = np.hstack(
+        [_columns(header, data, p, 9) for p in ("q_", "qd_")] + [_columns(header, data, p, 16) for p in ("Lce_", "a_")]
+    )
     u = _columns(header, data, "u_", 16)
     m = _columns(header, data, "M_", 9)
     ref = {
@@ -58,7 +60,7 @@ def test_reference_case_kinds_present(cases):
 
 
 def test_batched_equals_single(cases):
-    names, has_m, x, u, m, ref = cases
+    _names, has_m, x, u, m, _ref = cases
     model = Gait2de()
     sel = has_m
     batched = model.dynamics(x[sel], u[sel], m[sel])
@@ -72,7 +74,7 @@ def test_batched_equals_single(cases):
 
 def test_walking_solution_satisfies_collocation(walking_result21):
     """Midpoint collocation of the verified 400-node walking solution: (x[k+1]-x[k])/h = f(xbar, ubar)."""
-    header, data, _ = walking_result21
+    _header, data, _ = walking_result21
     x = data[:, :50]
     u = data[:, 50:66]
     assert x.shape == (400, 50) and u.shape == (400, 16)

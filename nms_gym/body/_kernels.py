@@ -89,8 +89,24 @@ PT_DOFS = np.array(
 )
 # For each point, the segments whose angle moves it (-1 padded).
 PT_SEGS = np.array(
-    [[0, -1, -1], [1, -1, -1], [1, 2, -1], [1, 2, 3], [4, -1, -1], [4, 5, -1], [4, 5, 6], [-1, -1, -1],
-     [1, -1, -1], [1, 2, -1], [1, 2, 3], [1, 2, 3], [4, -1, -1], [4, 5, -1], [4, 5, 6], [4, 5, 6]],
+    [
+        [0, -1, -1],
+        [1, -1, -1],
+        [1, 2, -1],
+        [1, 2, 3],
+        [4, -1, -1],
+        [4, 5, -1],
+        [4, 5, 6],
+        [-1, -1, -1],
+        [1, -1, -1],
+        [1, 2, -1],
+        [1, 2, 3],
+        [1, 2, 3],
+        [4, -1, -1],
+        [4, 5, -1],
+        [4, 5, 6],
+        [4, 5, 6],
+    ],
     dtype=np.int64,
 )
 PT_NDOF = np.array([3, 4, 5, 6, 4, 5, 6, 2, 4, 5, 6, 6, 4, 5, 6, 6], dtype=np.int64)
@@ -132,25 +148,35 @@ def _muscle(lce, a, lm, fmax, lceopt, peeslack, seeslack, ksee, P, ek, want_jd):
         al = -b / hill_a
         be = af + b * vmax + fce / hill_a
         ga = vmax * (af - fce)
-        dbe = a * dfiso + dfce / hill_a
-        dga = vmax * (a * dfiso - dfce)
+        be_f = 1.0 / hill_a  # d(beta)/dF_CE, d(gamma)/dF_CE
+        ga_f = -vmax
+        dbe = a * dfiso
+        dga = vmax * a * dfiso
     else:  # eccentric
         c = vmax * hill_a * (P[S_GMAX] - 1.0) / (hill_a + 1.0)
         al = b
         be = P[S_GMAX] * af + b * c - fce
         ga = c * (af - fce)
-        dbe = P[S_GMAX] * a * dfiso - dfce
-        dga = c * (a * dfiso - dfce)
+        be_f = -1.0
+        ga_f = -c
+        dbe = P[S_GMAX] * a * dfiso
+        dga = c * a * dfiso
     disc = be * be - 4.0 * al * ga
     sq = math.sqrt(disc)
     v = (-be + sq) / (2.0 * al)
     dv = 0.0
+    dv_dlm = 0.0
     if want_jd:
+        # implicit differentiation of al v^2 + be v + ga = 0, i.e. (2 al v + be) dv = -(v dbe + dga), 2 al v + be = sq
         if sq > 1e-300:
-            dv = (-dbe + (be * dbe - 2.0 * al * dga) / sq) / (2.0 * al)
+            dv_dfce = -(v * be_f + ga_f) / sq
+            dv_fiso = -(v * dbe + dga) / sq
         else:  # double root (a = 0 and F_CE = 0): the pure-damper limit v = F_CE / b
-            dv = dfce / b
-    return fsee, v, dv
+            dv_dfce = 1.0 / b
+            dv_fiso = 0.0
+        dv = dv_dfce * dfce + dv_fiso
+        dv_dlm = dv_dfce * (-dfsee / lceopt)  # dF_SEE/dLm = -dF_SEE/dLce / Lceopt
+    return fsee, v, dv, dv_dlm
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -175,7 +201,8 @@ NWORK = W_Z + 9
 
 @nb.njit(cache=True, error_model="numpy")
 def dyn_one(x, u, M, has_M, P, out, jd, want_jd):
-    """Evaluate gait2de at one state. Writes ``out`` (98) and, if ``want_jd``, ``jd`` (16) = d(Lcedot_i)/dLce_i.
+    """Evaluate gait2de at one state. Writes ``out`` (98) and, if ``want_jd``, the scalar Jacobians of each
+    muscle's CE velocity: ``jd[i]`` = d(Lcedot_i)/dLce_i (1/s) and ``jd[16+i]`` = d(Lcedot_i)/dLm_i (1/(m s)).
 
     Returns 0 on success, 1 if x, u or M holds a non-finite value.
     """
@@ -222,7 +249,7 @@ def dyn_core(x, u, M, has_M, P, out, jd, want_jd, ws):
         for j in range(side, side + 3):
             lm -= P[r + M_D + j] * q[3 + j]
         a = x[34 + i]
-        fsee, v, dv = _muscle(
+        fsee, v, dv, dvm = _muscle(
             x[18 + i], a, lm, fmax, P[r + M_LCEOPT], P[r + M_PEESLACK], P[r + M_SEESLACK], P[r + M_KSEE], P, ek, want_jd
         )
         force = fsee * fmax
@@ -232,6 +259,7 @@ def dyn_core(x, u, M, has_M, P, out, jd, want_jd, ws):
         out[18 + i] = v
         if want_jd:
             jd[i] = dv
+            jd[16 + i] = dvm
         ui = u[i]
         out[34 + i] = (ui - a) * (ui / tact + (1.0 - ui) / tdeact)
     for j in range(6):
@@ -417,30 +445,44 @@ METHOD_ROS2 = 0
 METHOD_RK4 = 1
 
 
-@nb.njit(cache=True, error_model="numpy", inline="always")
-def ros2_w(jd, h, wdiag, off):
-    """Diagonal of W = I - gamma h J for the stiff rows ``off..off+len(jd)``: only the CE-length rows are implicit.
+@nb.njit(cache=True, error_model="numpy")
+def ros2_solve_body(r, k, jd, P, h):
+    """Solve W k = r for the 50 body rows, W = I - gamma h J_W.
 
-    Only the stabilising (negative) part of each scalar Jacobian is used; any W keeps ROS2 second-order.
+    J_W is zero except in the 16 CE-length rows, where it holds each muscle's own scalar derivatives:
+    d(Lcedot)/dLce (its stabilising, negative part) and d(Lcedot)/dLm times dLm/dq (the path-length coupling
+    that makes the fast CE mode follow the moving joints). The other rows stay explicit (k = r). W is
+    block-triangular, so the solve is a division per muscle. Any W keeps ROS2 second-order.
     """
-    for i in range(jd.shape[0]):
-        wdiag[off + i] = 1.0 - ROS2_GAMMA * h * min(jd[i], 0.0)
+    for i in range(18):
+        k[i] = r[i]
+    for i in range(34, 50):
+        k[i] = r[i]
+    gh = ROS2_GAMMA * h
+    for i in range(16):
+        base = OFF_MUS + i * NMCOL + M_D
+        side = 0 if i < 8 else 3
+        lm_rate = 0.0
+        for j in range(side, side + 3):
+            lm_rate -= P[base + j] * k[3 + j]
+        k[18 + i] = (r[18 + i] + gh * jd[16 + i] * lm_rate) / (1.0 - gh * min(jd[i], 0.0))
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _ros2_body_step(x, u0, u1, M, has_M, P, h, out, jd, k1, y2, wdiag, ws):
-    """One ROS2 step (Verwer et al. 1999, order 2 for any W) of the body alone; x is updated in place."""
+def _ros2_body_step(x, u0, u1, M, has_M, P, h, out, jd, k1, y2, r, ws):
+    """One ROS2 step (Verwer, Spee, Blom & Hundsdorfer 1999) of the body alone; x is updated in place."""
     if dyn_core(x, u0, M, has_M, P, out, jd, True, ws) != 0:
         return 1
-    ros2_w(jd, h, wdiag, 18)
+    ros2_solve_body(out, k1, jd, P, h)
     for i in range(50):
-        k1[i] = out[i] / wdiag[i]
         y2[i] = x[i] + h * k1[i]
-    if dyn_core(y2, u1, M, has_M, P, out, jd, False, ws) != 0:
+    if dyn_core(y2, u1, M, has_M, P, out, jd[32:], False, ws) != 0:
         return 1
     for i in range(50):
-        k2 = (out[i] - 2.0 * k1[i]) / wdiag[i]
-        x[i] += h * (1.5 * k1[i] + 0.5 * k2)
+        r[i] = out[i] - 2.0 * k1[i]
+    ros2_solve_body(r, y2, jd, P, h)  # y2 now holds k2
+    for i in range(50):
+        x[i] += h * (1.5 * k1[i] + 0.5 * y2[i])
     return 0
 
 
@@ -474,10 +516,10 @@ def simulate_body(x, UT, MT, has_M, P, h, nsteps, nsub, method, XS, s0):
     state).
     """
     out = np.empty(NOUT)
-    jd = np.empty(16)
+    jd = np.empty(48)
     a = np.zeros(50)
     b = np.zeros(50)
-    c = np.ones(50)
+    c = np.zeros(50)
     xprev = np.empty(50)
     ws = np.empty(NWORK)
     for n in range(nsteps):
@@ -486,8 +528,9 @@ def simulate_body(x, UT, MT, has_M, P, h, nsteps, nsub, method, XS, s0):
         if method == METHOD_ROS2:
             st = _ros2_body_step(x, UT[n], UT[n + 1], MT[n if has_M else 0], has_M, P, h, out, jd, a, b, c, ws)
         else:
-            st = _rk4_body_step(x, UT[2 * n], UT[2 * n + 1], UT[2 * n + 2], MT[2 * n if has_M else 0], has_M, P, h,
-                                out, jd, a, b, ws)
+            st = _rk4_body_step(
+                x, UT[2 * n], UT[2 * n + 1], UT[2 * n + 2], MT[2 * n if has_M else 0], has_M, P, h, out, jd, a, b, ws
+            )
         if st != 0 or not _finite(x):
             for i in range(50):
                 x[i] = xprev[i]

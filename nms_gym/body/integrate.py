@@ -25,7 +25,7 @@ from . import _kernels as K
 from . import layout
 from .model import Gait2de
 
-DEFAULT_DT = 2e-3  # s, ROS2 step
+DEFAULT_DT = 1e-3  # s, ROS2 step (0.0046 rad max joint-angle error on the 3 s hip swing; 2 ms gives 0.019)
 METHODS = {"ros2": K.METHOD_ROS2, "rk4": K.METHOD_RK4}
 _CHUNK_STEPS = 4096
 

@@ -53,7 +53,9 @@ class Gait2de:
         if fixed_trunk is not None:
             ft = np.asarray(fixed_trunk, dtype=np.float64)
             if ft.shape != (3,) or not np.all(np.isfinite(ft)):
-                raise ValueError(f"fixed_trunk: expected three finite numbers (x m, y m, angle rad), got {fixed_trunk!r}")
+                raise ValueError(
+                    f"fixed_trunk: expected three finite numbers (x m, y m, angle rad), got {fixed_trunk!r}"
+                )
             packed[S_FIXED] = 1.0
             packed[S_TRUNK : S_TRUNK + 3] = ft
             fixed_trunk = (float(ft[0]), float(ft[1]), float(ft[2]))
@@ -123,10 +125,10 @@ class Gait2de:
         has_m = M is not None
         m = np.asarray(M, dtype=np.float64) if has_m else self._zeros_m[0]
         out = np.empty(K.NOUT)
-        jd = np.empty(layout.NMUS)
+        jd = np.empty(2 * layout.NMUS)
         if K.dyn_one(x, u, m, has_m, self.packed, out, jd, True) != 0:
             _raise_nonfinite(x, u, m if has_m else None)
-        return jd
+        return jd[: layout.NMUS]
 
     # ------------------------------------------------------------------------------------------------------------
     def equilibrium_lce(self, q: np.ndarray, a: np.ndarray | float = 0.0) -> np.ndarray:

@@ -199,10 +199,10 @@ class Gait2deParams:
         schema = from_mapping(_FileSchema, raw, where=where)
         got = tuple(m.name for m in schema.muscles)
         if got != layout.MUSCLES_PER_SIDE:
-            raise ConfigError(f"{where}: [[muscles]] must list {list(layout.MUSCLES_PER_SIDE)} in order, got {list(got)}")
-        muscles = tuple(
-            dataclasses.replace(m, name=f"{side}_{m.name}") for side in ("R", "L") for m in schema.muscles
-        )
+            raise ConfigError(
+                f"{where}: [[muscles]] must list {list(layout.MUSCLES_PER_SIDE)} in order, got {list(got)}"
+            )
+        muscles = tuple(dataclasses.replace(m, name=f"{side}_{m.name}") for side in ("R", "L") for m in schema.muscles)
         return cls(schema.gravity, schema.segments, schema.contact, schema.joints, schema.muscle, muscles)
 
     @classmethod
@@ -224,7 +224,12 @@ class Gait2deParams:
         for key, value in changes.items():
             parts = key.split(".")
             if parts[0] == "muscles":
-                if len(parts) != 3 or parts[1] not in muscles or parts[2] not in muscles[parts[1]] or parts[2] == "name":
+                if (
+                    len(parts) != 3
+                    or parts[1] not in muscles
+                    or parts[2] not in muscles[parts[1]]
+                    or parts[2] == "name"
+                ):
                     raise ConfigError(f"Gait2deParams: unknown key '{key}' (use 'muscles.<R_|L_name>.<field>')")
                 muscles[parts[1]][parts[2]] = value
                 continue
@@ -240,7 +245,9 @@ class Gait2deParams:
 
     def scale_muscles(self, field: str, factors: Mapping[str, float]) -> Gait2deParams:
         """A copy with ``field`` of the named muscles multiplied by the given factors."""
-        return self.override({f"muscles.{n}.{field}": getattr(self.muscle_by_name(n), field) * f for n, f in factors.items()})
+        return self.override(
+            {f"muscles.{n}.{field}": getattr(self.muscle_by_name(n), field) * f for n, f in factors.items()}
+        )
 
     def pack(self) -> np.ndarray:
         """The flat float64 parameter vector read by the compiled kernels (layout in ``_kernels``)."""
