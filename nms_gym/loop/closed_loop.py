@@ -1,0 +1,219 @@
+"""The closed loop as an object: compiles a :class:`LoopConfig` into arrays and advances batches of states."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..body import Gait2de, Gait2deParams, layout
+from ..neural import MLRCommand
+from ..neural.params import C_ALPHA_MLR, C_HEADER, C_I0, C_SIGMA_S, C_THETA_MLR
+from . import _kernels as K
+from .config import LoopConfig
+from .modifiers import LoopModifiers
+
+HIST_LEN = 256  # substeps of joint-angle history kept for the sensory delay line (0.256 s at 1 ms)
+
+
+class LoopDiverged(RuntimeError):
+    """The closed-loop state became non-finite (``time`` in s, ``env`` index)."""
+
+    def __init__(self, message: str, time: float, env: int):
+        super().__init__(message)
+        self.time = time
+        self.env = env
+
+
+@dataclass
+class LoopState:
+    """Mutable batched state of ``n`` closed loops (owned by the caller, e.g. an env)."""
+
+    y: np.ndarray  # (n, ny) [body 50 | CPG states]
+    t: np.ndarray  # (n,) time since the loop was reset (s)
+    hist: np.ndarray  # (n, n_cpg, HIST_LEN) joint-angle delay line (rad)
+    hpos: np.ndarray  # (n,) write position
+    u: np.ndarray  # (n, 16) excitations at the current state
+    layers: np.ndarray  # (n, n_cpg, 6) PF_F, PF_E, MN_F, MN_E, SN_F, SN_E at the current state
+    forces: np.ndarray  # (n, 16) muscle forces (N)
+    status: np.ndarray  # (n,) 0 = ok, else 1 + failing substep of the last advance
+
+
+class ClosedLoop:
+    """CPGs and the gait2de body in one fixed-step integrator.
+
+    Args:
+        config: the coupling table (default: the seed paper's hip swing).
+        body_params: gait2de parameters (default: the original); impairments pass scaled ones.
+    """
+
+    def __init__(self, config: LoopConfig | None = None, body_params: Gait2deParams | None = None):
+        self.config = LoopConfig.hip_swing() if config is None else config
+        self.body = Gait2de(body_params, fixed_trunk=self.config.fixed_trunk)
+        self.n_cpg = len(self.config.cpgs)
+        self.ny = K.NB + K.NCS * self.n_cpg
+        self.h = self.config.substep
+        self.jdof = np.array([layout.dof_index(c.joint) for c in self.config.cpgs], dtype=np.int64)
+        self.wmap = np.zeros((self.n_cpg, 2, layout.NMUS))
+        self.side_params = []
+        pc = []
+        for i, c in enumerate(self.config.cpgs):
+            for m in c.flexors:
+                self.wmap[i, 0, layout.muscle_index(m)] = 1.0
+            for m in c.extensors:
+                self.wmap[i, 1, layout.muscle_index(m)] = 1.0
+            pf, pe = c.side_params()
+            self.side_params.append((pf, pe))
+            pc.append([pf.pack(), pe.pack()])
+        self.pc = np.array(pc)
+        self.flexor_muscles = tuple(int(i) for i in np.flatnonzero(self.wmap[:, 0].sum(0)))
+        self.extensor_muscles = tuple(int(i) for i in np.flatnonzero(self.wmap[:, 1].sum(0)))
+
+    # ------------------------------------------------------------------------------------------------------------
+    def with_body_params(self, params: Gait2deParams) -> ClosedLoop:
+        """The same loop with other body parameters."""
+        return ClosedLoop(self.config, params)
+
+    def initial_state(self, n: int = 1) -> LoopState:
+        """``n`` loops at rest: legs hanging at the configured angles, muscles isometric, CPGs at their initial
+        values (the start pulse at ``kick_onset`` desynchronises them)."""
+        q = np.zeros(layout.NDOF)
+        q[3:] = self.config.initial_joint_angles
+        x0 = self.body.initial_state(q)
+        y0 = np.concatenate([x0] + [p.y0 for p, _ in self.side_params])
+        state = LoopState(
+            y=np.tile(y0, (n, 1)),
+            t=np.zeros(n),
+            hist=np.tile(x0[self.jdof][None, :, None], (n, 1, HIST_LEN)),
+            hpos=np.zeros(n, dtype=np.int64),
+            u=np.zeros((n, layout.NMUS)),
+            layers=np.zeros((n, self.n_cpg, K.NLAY)),
+            forces=np.zeros((n, layout.NMUS)),
+            status=np.zeros(n, dtype=np.int64),
+        )
+        return state
+
+    def reset_rows(self, state: LoopState, mask: np.ndarray) -> None:
+        """Reset the selected rows of ``state`` to the initial state."""
+        fresh = self.initial_state(1)
+        for name in ("y", "t", "hist", "hpos", "u", "layers", "forces", "status"):
+            getattr(state, name)[mask] = getattr(fresh, name)[0]
+
+    def command_buffer(self, n: int, length: int = C_HEADER) -> np.ndarray:
+        """A packed-command array (n, n_cpg, length) with neutral constant commands (σs from each CPG)."""
+        buf = np.zeros((n, self.n_cpg, length))
+        for c, (pf, _) in enumerate(self.side_params):
+            buf[:, c] = MLRCommand.for_params(pf).pack()[:length] if length == C_HEADER else 0.0
+        return buf
+
+    @staticmethod
+    def write_commands(buf: np.ndarray, command: np.ndarray) -> None:
+        """Write constant physical commands (n, n_cpg, 4) = [i_inj, σs, α_MLR, θ_MLR] into a packed buffer."""
+        buf[..., C_I0] = command[..., 0]
+        buf[..., C_SIGMA_S] = command[..., 1]
+        buf[..., C_ALPHA_MLR] = command[..., 2]
+        buf[..., C_THETA_MLR] = command[..., 3]
+
+    def advance(self, state: LoopState, packed_commands: np.ndarray, mods: LoopModifiers, nsub: int) -> None:
+        """Advance every loop by ``nsub`` substeps (in place). Failed rows get ``state.status > 0``."""
+        K.loop_run(
+            state.y, state.t, self.h, nsub, packed_commands, self.body.packed, self.pc, self.jdof, self.wmap,
+            mods.mn_gain, mods.u_tonic, mods.tremor_amp, mods.tremor_freq, mods.tremor_phase, mods.sensor_delay,
+            state.hist, state.hpos, state.u, state.layers, state.forces, state.status,
+        )  # fmt: skip
+
+    # ------------------------------------------------------------------------------------------------------------
+    def simulate(
+        self,
+        t_end: float,
+        commands: MLRCommand | tuple[MLRCommand, ...] | None = None,
+        sample_dt: float = 0.01,
+        progress: Callable[[float], None] | None = None,
+    ) -> LoopTrace:
+        """Run one loop for ``t_end`` s under (time-varying) MLR commands; record every ``sample_dt``.
+
+        Raises:
+            LoopDiverged: if the state becomes non-finite (the message gives the time).
+        """
+        if commands is None:
+            commands = tuple(MLRCommand.for_params(p) for p, _ in self.side_params)
+        elif isinstance(commands, MLRCommand):
+            commands = (commands,) * self.n_cpg
+        if len(commands) != self.n_cpg:
+            raise ValueError(f"commands: expected {self.n_cpg} MLRCommand(s), got {len(commands)}")
+        packs = [c.pack() for c in commands]
+        length = max(len(p) for p in packs)
+        cmd = np.zeros((1, self.n_cpg, length))
+        for i, p in enumerate(packs):
+            cmd[0, i, : len(p)] = p
+        nsamp = round(t_end / sample_dt)
+        nsub = round(sample_dt / self.h)
+        if nsamp < 1 or abs(nsamp * sample_dt - t_end) > 1e-9 * max(1.0, t_end):
+            raise ValueError(f"t_end: must be a positive multiple of sample_dt={sample_dt}, got {t_end}")
+        if nsub < 1 or abs(nsub * self.h - sample_dt) > 1e-12:
+            raise ValueError(f"sample_dt: must be a multiple of the substep {self.h} s, got {sample_dt}")
+        mods = LoopModifiers(1)
+        st = self.initial_state(1)
+        self.advance(st, cmd, mods, 0)  # outputs at t = 0
+        rec = _Recorder(nsamp + 1, self.ny, self.n_cpg)
+        rec.store(0, st)
+        for k in range(1, nsamp + 1):
+            self.advance(st, cmd, mods, nsub)
+            if st.status[0]:
+                t_fail = float(st.t[0])
+                raise LoopDiverged(f"closed loop: state became non-finite at t = {t_fail:.4f} s", t_fail, 0)
+            rec.store(k, st)
+            if progress is not None:
+                progress(k * sample_dt)
+        return rec.trace(np.arange(nsamp + 1) * sample_dt, self)
+
+
+class _Recorder:
+    def __init__(self, n: int, ny: int, ncpg: int):
+        self.y = np.empty((n, ny))
+        self.u = np.empty((n, layout.NMUS))
+        self.layers = np.empty((n, ncpg, K.NLAY))
+        self.forces = np.empty((n, layout.NMUS))
+
+    def store(self, k: int, st: LoopState) -> None:
+        self.y[k] = st.y[0]
+        self.u[k] = st.u[0]
+        self.layers[k] = st.layers[0]
+        self.forces[k] = st.forces[0]
+
+    def trace(self, t: np.ndarray, loop: ClosedLoop) -> LoopTrace:
+        return LoopTrace(t=t, y=self.y, u=self.u, layers=self.layers, forces=self.forces, n_cpg=loop.n_cpg)
+
+
+@dataclass(frozen=True)
+class LoopTrace:
+    """A recorded closed-loop run. Arrays share the time axis ``t`` (s)."""
+
+    t: np.ndarray
+    y: np.ndarray  # (K, ny) combined state
+    u: np.ndarray  # (K, 16) excitations
+    layers: np.ndarray  # (K, n_cpg, 6) PF_F, PF_E, MN_F, MN_E, SN_F, SN_E
+    forces: np.ndarray  # (K, 16) N
+    n_cpg: int
+
+    @property
+    def x(self) -> np.ndarray:
+        """Body states (K, 50)."""
+        return self.y[:, : K.NB]
+
+    def joint(self, name: str) -> np.ndarray:
+        """Angle (rad) of a generalised coordinate, e.g. ``"R_hip"``."""
+        return self.y[:, layout.dof_index(name)]
+
+    def joint_speed(self, name: str) -> np.ndarray:
+        """Angular speed (rad/s) of a generalised coordinate."""
+        return self.y[:, 9 + layout.dof_index(name)]
+
+    def rg(self, cpg: int = 0) -> np.ndarray:
+        """RG states (K, 4) = V_F, q_F, V_E, q_E of CPG ``cpg``."""
+        return self.y[:, K.NB + K.NCS * cpg : K.NB + K.NCS * (cpg + 1)]
+
+    def lce(self, muscle: str) -> np.ndarray:
+        """Normalised CE length of a muscle."""
+        return self.y[:, 18 + layout.muscle_index(muscle)]

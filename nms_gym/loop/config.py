@@ -1,0 +1,109 @@
+"""Closed-loop configuration: which CPG drives which muscles and reads which joint, as data.
+
+A loop is a held-trunk (or free) gait2de body plus a table of CPGs. Each CPG entry names the joint its sensory
+neurons read, the muscles its flexor and extensor motoneurons excite, its Rowat–Selverston / layer parameters
+(any :class:`~nms_gym.neural.CPGParams` field) and optional per-side motoneuron and sensory-neuron settings
+(the flexor and extensor motoneurons of a joint may differ, e.g. because Iliopsoas is weaker than Glutei).
+Adding six CPGs for walking is a data change, not a code change.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+from .._config import ConfigError, from_mapping, read_toml
+from ..body import layout
+from ..neural import CPGParams
+
+
+@dataclass(frozen=True)
+class SideParams:
+    """Per-side overrides of the motoneuron and sensory-neuron parameters (``None`` = the CPG's value)."""
+
+    mn_alpha: float | None = None  # 1, MN sigmoid slope
+    mn_theta: float | None = None  # 1, MN threshold
+    w_pf_mn: float | None = None  # 1, PF -> MN weight
+    w_sn_mn: float | None = None  # 1, SN -> MN weight (negative = inhibitory reflex)
+    sn_alpha: float | None = None  # rad^-1, this side's sensory slope
+    sn_theta: float | None = None  # rad, this side's sensory threshold (the soft joint limit)
+
+
+@dataclass(frozen=True)
+class CPGCoupling:
+    """One joint CPG: where it reads and what it drives."""
+
+    name: str
+    joint: str  # generalised coordinate read by the sensory neurons, e.g. "R_hip"
+    flexors: tuple[str, ...]  # muscles excited by MN_F
+    extensors: tuple[str, ...]  # muscles excited by MN_E
+    params: CPGParams = field(default_factory=CPGParams)
+    flexor: SideParams = field(default_factory=SideParams)
+    extensor: SideParams = field(default_factory=SideParams)
+
+    def __post_init__(self) -> None:
+        layout.dof_index(self.joint)
+        if self.joint in layout.DOF_NAMES[:3]:
+            raise ConfigError(
+                f"cpg {self.name}: joint must be a joint DOF {list(layout.JOINT_NAMES)}, got {self.joint!r}"
+            )
+        for side in ("flexors", "extensors"):
+            for m in getattr(self, side):
+                try:
+                    layout.muscle_index(m)
+                except ValueError as exc:
+                    raise ConfigError(f"cpg {self.name}.{side}: {exc}") from None
+
+    def side_params(self) -> tuple[CPGParams, CPGParams]:
+        """The CPG parameters as seen by the flexor and the extensor motoneuron/sensory neuron."""
+        out = []
+        for side, s in (("F", self.flexor), ("E", self.extensor)):
+            changes = {k: v for k, v in dataclasses.asdict(s).items() if v is not None and not k.startswith("sn_")}
+            if s.sn_alpha is not None:
+                changes[f"sn_alpha_{side}"] = s.sn_alpha
+            if s.sn_theta is not None:
+                changes[f"sn_theta_{side}"] = s.sn_theta
+            out.append(self.params.replace(**changes))
+        return out[0], out[1]
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """A closed loop: the body option, the integrator substep and the CPG table."""
+
+    description: str
+    fixed_trunk: tuple[float, float, float] | None  # (m, m, rad), None = free body
+    substep: float  # s, ROS2 step of the combined neural + body state
+    initial_joint_angles: tuple[float, float, float, float, float, float]  # rad, R hip knee ankle, L hip knee ankle
+    cpgs: tuple[CPGCoupling, ...]
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.substep <= 0.005):
+            raise ConfigError(f"LoopConfig.substep: expected 0 < substep <= 0.005 s, got {self.substep!r}")
+        if not self.cpgs:
+            raise ConfigError("LoopConfig.cpgs: at least one CPG is needed")
+        names = [c.name for c in self.cpgs]
+        if len(set(names)) != len(names):
+            raise ConfigError(f"LoopConfig.cpgs: duplicate CPG names {names}")
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> LoopConfig:
+        """Load a loop file (strict: unknown keys are errors)."""
+        raw = read_toml(path)
+        if "fixed_trunk" in raw and raw["fixed_trunk"] == []:
+            raw["fixed_trunk"] = None
+        return from_mapping(cls, raw, where=Path(path).name)
+
+    @classmethod
+    def hip_swing(cls) -> LoopConfig:
+        """The seed paper's set-up (``nms_gym/loop/hip_swing.toml``)."""
+        return _packaged("hip_swing.toml")
+
+
+@functools.cache
+def _packaged(name: str) -> LoopConfig:
+    with resources.as_file(resources.files("nms_gym.loop") / name) as path:
+        return LoopConfig.from_toml(path)

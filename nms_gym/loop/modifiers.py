@@ -1,0 +1,63 @@
+"""Per-environment signals that perturb the closed loop below the descending command.
+
+The descending command itself (i_inj, σs, α_MLR, θ_MLR per CPG) is passed separately; impairments that act on
+it (hypokinesia, freezing, festination, variability) modify that array. Impairments that act between the
+motoneurons and the muscles, or on the sensory path, write into a :class:`LoopModifiers`, which the compiled
+closed loop reads every substep. All arrays have a leading batch axis of ``n`` environments; a single env
+uses ``n = 1``. The neutral values (gain 1, everything else 0) leave the loop exactly as without modifiers.
+
+Excitation of muscle ``i`` at time ``t`` (before the final clip to [0, 1])::
+
+    u_i = mn_gain_i * (sum of the MN outputs mapped to muscle i) + u_tonic_i
+          + tremor_amp_i * sin(2 pi tremor_freq t + tremor_phase_i)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+NMUS = 16
+
+
+@dataclass
+class LoopModifiers:
+    """Mutable per-env perturbation arrays (the env owns one and resets it each episode).
+
+    Attributes:
+        mn_gain: (n, 16) multiplies the MN-derived excitation of each muscle (normalised, 1 = healthy).
+        u_tonic: (n, 16) tonic excitation added to each muscle (normalised excitation units, 0 = healthy).
+        tremor_amp: (n, 16) amplitude of an additive sinusoidal excitation (normalised units, 0 = none).
+        tremor_freq: (n,) its frequency (Hz).
+        tremor_phase: (n, 16) its phase per muscle (rad); flexor 0 and extensor π gives antiphase bursts.
+        sensor_delay: (n,) delay of the joint angle seen by the sensory neurons, in integrator substeps (int).
+    """
+
+    n: int
+    mn_gain: np.ndarray = field(init=False)
+    u_tonic: np.ndarray = field(init=False)
+    tremor_amp: np.ndarray = field(init=False)
+    tremor_freq: np.ndarray = field(init=False)
+    tremor_phase: np.ndarray = field(init=False)
+    sensor_delay: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        if self.n < 1:
+            raise ValueError(f"n: expected a positive number of environments, got {self.n}")
+        self.mn_gain = np.ones((self.n, NMUS))
+        self.u_tonic = np.zeros((self.n, NMUS))
+        self.tremor_amp = np.zeros((self.n, NMUS))
+        self.tremor_freq = np.zeros(self.n)
+        self.tremor_phase = np.zeros((self.n, NMUS))
+        self.sensor_delay = np.zeros(self.n, dtype=np.int64)
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Return the selected envs (all if ``mask`` is None) to the neutral values."""
+        sel = slice(None) if mask is None else mask
+        self.mn_gain[sel] = 1.0
+        self.u_tonic[sel] = 0.0
+        self.tremor_amp[sel] = 0.0
+        self.tremor_freq[sel] = 0.0
+        self.tremor_phase[sel] = 0.0
+        self.sensor_delay[sel] = 0
