@@ -6,12 +6,22 @@ signals sampled at those times, and are used both to validate the CPG and for ga
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["is_oscillating", "periods", "phase_lag", "phase_lags", "upcrossings"]
+__all__ = [
+    "cycles",
+    "is_oscillating",
+    "orbit_distance",
+    "periods",
+    "phase_lag",
+    "phase_lags",
+    "resample_cycle",
+    "upcrossings",
+]
 
 
 def _as_series(t: ArrayLike, x: ArrayLike, name: str = "x") -> tuple[np.ndarray, np.ndarray]:
@@ -175,3 +185,42 @@ def is_oscillating(
     mid = tt.size // 2
     first, second = float(np.ptp(xx[:mid])), float(np.ptp(xx[mid:]))
     return second >= (1.0 - max_decay) * first
+
+
+def cycles(t: ArrayLike, x: ArrayLike, level: float = 0.0, t_from: float | None = None) -> list[tuple[float, float]]:
+    """Complete cycles of ``x`` as (start, end) times between successive up-crossings of ``level``.
+
+    Args:
+        t: sample times (s).
+        x: signal samples.
+        level: the crossing level.
+        t_from: if given, only cycles starting at or after this time (s).
+    """
+    up = upcrossings(t, x, level)
+    if t_from is not None:
+        up = up[up >= t_from]
+    return [(float(a), float(b)) for a, b in itertools.pairwise(up)]
+
+
+def resample_cycle(t: ArrayLike, signals: ArrayLike, start: float, end: float, n: int = 200) -> np.ndarray:
+    """Signals (K, m) linearly interpolated at ``n`` equally spaced phases of the cycle [start, end).
+
+    Returns an (n, m) array; row j is at time start + j (end - start) / n.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    s = np.asarray(signals, dtype=np.float64)
+    if s.ndim == 1:
+        s = s[:, None]
+    if s.shape[0] != t.shape[0]:
+        raise ValueError(f"signals must have one row per sample of t, got {s.shape} and {t.shape}")
+    tq = start + (end - start) * np.arange(n) / n
+    return np.stack([np.interp(tq, t, s[:, j]) for j in range(s.shape[1])], axis=1)
+
+
+def orbit_distance(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest pointwise Euclidean distance between two phase-resampled cycles (same shape (n, m))."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if a.shape != b.shape:
+        raise ValueError(f"cycles must have the same shape, got {a.shape} and {b.shape}")
+    return float(np.sqrt(((a - b) ** 2).sum(axis=1)).max())

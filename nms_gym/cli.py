@@ -1,0 +1,160 @@
+"""``nms-gym`` command line: ``nms-gym reproduce --out DIR`` and ``nms-gym demo --out DIR``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+
+class _Progress:
+    """A plain-text progress bar (tqdm when installed)."""
+
+    def __init__(self, total: float, desc: str):
+        try:
+            from tqdm import tqdm
+
+            self._bar = tqdm(
+                total=round(total, 3), desc=desc, unit="sim-s", bar_format="{l_bar}{bar}| {n:.1f}/{total:.0f} s"
+            )
+        except ImportError:  # pragma: no cover
+            self._bar = None
+        self._last = 0.0
+
+    def __call__(self, t: float) -> None:
+        if self._bar is not None and t - self._last >= 0.5:
+            self._bar.update(round(t - self._last, 3))
+            self._last = t
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .reproduce import HipSwingExperiment, run_hip_swing, write_outputs
+
+    exp = HipSwingExperiment(
+        duration=args.duration,
+        step_time=args.step_time,
+        sigma_s_before=args.sigma_s_before,
+        sigma_s_after=args.sigma_s_after,
+        i_inj=args.i_inj,
+        i_inj_amplitude=args.i_inj_amplitude,
+        i_inj_frequency=args.i_inj_frequency,
+    )
+    bar = _Progress(exp.duration, "hip swing")
+    t0 = time.perf_counter()
+    result = run_hip_swing(exp, progress=None if args.no_progress else bar)
+    bar.close()
+    wall = time.perf_counter() - t0
+    paths = write_outputs(result, args.out)
+    print(f"simulated {exp.duration:g} s in {wall:.2f} s ({exp.duration / wall:.0f}x real time)")
+    print(json.dumps(result.metrics, indent=2))
+    print("wrote", ", ".join(str(p) for p in paths))
+    return 0
+
+
+def body_demo(out: Path) -> dict[str, float]:
+    """Trunk-fixed leg swing under a prescribed alternating Iliopsoas/Glutei excitation (body only)."""
+    from .body import Gait2de, layout, simulate
+
+    model = Gait2de(fixed_trunk=(0.0, 1.0, 0.0))
+    il, gl = layout.muscle_index("R_Iliopsoas"), layout.muscle_index("R_Glutei")
+
+    def excitation(t: float) -> np.ndarray:
+        u = np.zeros(layout.NMUS)
+        s = np.sin(2 * np.pi * t)
+        u[il], u[gl] = max(0.0, s), max(0.0, -s)
+        return u
+
+    t0 = time.perf_counter()
+    t, X = simulate(model, model.initial_state(), excitation, 5.0, sample_dt=0.005)
+    wall = time.perf_counter() - t0
+    summary = {
+        "duration_s": 5.0,
+        "wall_s": wall,
+        "real_time_factor": 5.0 / wall,
+        "hip_min_rad": float(X[:, 3].min()),
+        "hip_max_rad": float(X[:, 3].max()),
+        "knee_min_rad": float(X[:, 4].min()),
+        "knee_max_rad": float(X[:, 4].max()),
+    }
+    try:
+        from .figures import _plt
+
+        plt = _plt()
+        fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+        U = np.array([excitation(tt) for tt in t])
+        axs[0].plot(t, U[:, il], color="tab:red", label="Iliopsoas")
+        axs[0].plot(t, U[:, gl], color="tab:blue", label="Glutei")
+        axs[0].set_ylabel("excitation (1)")
+        axs[0].legend(frameon=False)
+        for j, name in ((3, "hip"), (4, "knee"), (5, "ankle")):
+            axs[1].plot(t, X[:, j], label=name)
+        axs[1].set_ylabel("joint angle (rad)")
+        axs[1].set_xlabel("time (s)")
+        axs[1].legend(frameon=False)
+        axs[0].set_title("gait2de, trunk held: prescribed alternating hip-muscle excitation")
+        fig.tight_layout()
+        out.mkdir(parents=True, exist_ok=True)
+        fig.savefig(out / "body_demo.png", dpi=110)
+        plt.close(fig)
+    except ImportError:  # pragma: no cover
+        pass
+    return summary
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    print("== 1. body only: gait2de with the trunk held, prescribed excitation ==")
+    summary = body_demo(out)
+    print(json.dumps(summary, indent=2))
+    print("== 2. the seed paper's closed-loop experiment (CPG -> muscles -> hip -> SN) ==")
+    ns = argparse.Namespace(
+        out=str(out / "reproduce"), duration=60.0, step_time=30.0, sigma_s_before=10.0, sigma_s_after=8.0, i_inj=0.0,
+        i_inj_amplitude=0.0, i_inj_frequency=0.0, no_progress=False,
+    )  # fmt: skip
+    cmd_reproduce(ns)
+    if not args.skip_training:
+        from .demo_training import run_demo_training
+
+        print("== 3. a short PPO run as surrogate basal ganglia vs the constant command ==")
+        run_demo_training(out / "training")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``nms-gym`` console script."""
+    p = argparse.ArgumentParser(prog="nms-gym", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("reproduce", help="run the seed paper's hip-swing experiment and write figs 5-9 + metrics.json")
+    r.add_argument("--out", required=True, help="output directory")
+    r.add_argument("--duration", type=float, default=60.0, help="simulated time (s)")
+    r.add_argument("--step-time", type=float, default=30.0, help="time of the sigma_s step (s)")
+    r.add_argument("--sigma-s-before", type=float, default=10.0, help="sigma_s before the step")
+    r.add_argument("--sigma-s-after", type=float, default=8.0, help="sigma_s after the step")
+    r.add_argument("--i-inj", type=float, default=0.0, help="tonic injected current (+F, -E)")
+    r.add_argument("--i-inj-amplitude", type=float, default=0.0, help="amplitude of a sinusoidal i_inj")
+    r.add_argument("--i-inj-frequency", type=float, default=0.0, help="frequency of the sinusoidal i_inj (Hz)")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    r.set_defaults(func=cmd_reproduce)
+    d = sub.add_parser("demo", help="body demo, the paper's experiment, and a short training run")
+    d.add_argument("--out", default="demo_out", help="output directory")
+    d.add_argument("--skip-training", action="store_true", help="skip the training part")
+    d.set_defaults(func=cmd_demo)
+    args = p.parse_args(argv)
+    try:
+        return args.func(args)
+    except ValueError as exc:
+        print(f"nms-gym: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
