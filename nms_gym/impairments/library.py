@@ -86,8 +86,42 @@ class _OU:
     def start(self, rng: np.random.Generator, size: int) -> np.ndarray:
         return self.sd * rng.standard_normal(size)
 
-    def step(self, x: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        return self.a * x + self.b * rng.standard_normal(x.shape)
+    def step(self, x: np.ndarray, rows: _RowStreams) -> np.ndarray:
+        return self.a * x + self.b * rows.normal()
+
+
+class _RowStreams:
+    """One generator per env row for the draws made during an episode (after its reset).
+
+    Each row's generator is seeded from the generator that reset that row, so a batch of rows reset one by one with
+    their own generators (a vector env) draws exactly what the same rows draw as single envs.
+    """
+
+    def __init__(self, n: int):
+        self.g: list[np.random.Generator | None] = [None] * n
+
+    def seed(self, rng: np.random.Generator, sel: np.ndarray) -> None:
+        for i in np.flatnonzero(sel):
+            self.g[i] = _child(rng)
+
+    def _rows(self, mask: np.ndarray | None) -> list[np.random.Generator]:
+        idx = range(len(self.g)) if mask is None else np.flatnonzero(mask)
+        return [self.g[i] for i in idx]
+
+    def normal(self, mask: np.ndarray | None = None) -> np.ndarray:
+        return np.array([g.standard_normal() for g in self._rows(mask)])
+
+    def uniform(self, lo: float, hi: float, mask: np.ndarray) -> np.ndarray:
+        return np.array([g.uniform(lo, hi) for g in self._rows(mask)])
+
+    def integers(self, lo: int, hi: int, mask: np.ndarray) -> np.ndarray:
+        return np.array([g.integers(lo, hi) for g in self._rows(mask)])
+
+    def exp_waits(self, rate: float, mask: np.ndarray) -> np.ndarray:
+        rows = self._rows(mask)
+        if rate <= 0.0:
+            return np.full(len(rows), np.inf)
+        return np.array([g.exponential(1.0 / rate) for g in rows])
 
 
 # ======================================================================================================================
@@ -205,12 +239,12 @@ class Tremor(Impairment):
         self._psi = np.zeros(n)
         self._freq = np.full(n, np.nan)
         self._amp = np.zeros(n)
+        self._rows = _RowStreams(n)
 
     def _reset(self, rng: np.random.Generator, sel: np.ndarray) -> None:
         lo, hi = self.magnitudes.freq_range_hz
         k = int(sel.sum())
-        if sel.all():
-            self._rng = _child(rng)
+        self._rows.seed(rng, sel)
         self._base[sel] = rng.uniform(lo, hi, k)
         self._jit[sel] = self._ou.start(rng, k)
         self._psi[sel] = 0.0
@@ -226,7 +260,7 @@ class Tremor(Impairment):
         self._freq = f
         self._amp = self.magnitudes.amplitude * (1.0 - activity)
         add_tremor(mods, self._amp, f, tgt.flexors, tgt.extensors, self._psi)
-        self._jit = self._ou.step(self._jit, self._rng)
+        self._jit = self._ou.step(self._jit, self._rows)
 
     def state_info(self) -> dict[str, np.ndarray]:
         return {"tremor_freq_hz": np.nan_to_num(self._freq.copy(), nan=0.0), "tremor_amp": self._amp.copy()}
@@ -283,10 +317,10 @@ class Freezing(Impairment):
         self._tfreq = np.zeros(n)
         self._count = np.zeros(n, dtype=np.int64)
         self._walk = np.zeros(n)
+        self._rows = _RowStreams(n)
 
     def _reset(self, rng: np.random.Generator, sel: np.ndarray) -> None:
-        if sel.all():
-            self._rng = _child(rng)
+        self._rows.seed(rng, sel)
         self._on[sel] = False
         self._next[sel] = _exp_waits(rng, self.magnitudes.hazard_per_s, int(sel.sum()))
         self._factor[sel] = 1.0
@@ -296,20 +330,18 @@ class Freezing(Impairment):
     def _apply(self, t: np.ndarray, command: np.ndarray, mods: LoopModifiers, activity: np.ndarray) -> None:
         m = self.magnitudes
         tgt = self._tgt()
-        rng = self._rng
+        rows = self._rows
         stop = self._on & (t >= self._end)
         if np.any(stop):
-            k = int(stop.sum())
             self._on[stop] = False
             self._factor[stop] = 1.0
-            self._next[stop] = self._end[stop] + _exp_waits(rng, m.hazard_per_s, k)
+            self._next[stop] = self._end[stop] + rows.exp_waits(m.hazard_per_s, stop)
         start = ~self._on & (t >= self._next)
         if np.any(start):
-            k = int(start.sum())
             self._on[start] = True
-            self._end[start] = self._next[start] + rng.uniform(*m.duration_range_s, k)
-            self._factor[start] = rng.uniform(*m.alpha_factor_range, k)
-            self._tfreq[start] = rng.uniform(*m.trembling_freq_range_hz, k)
+            self._end[start] = self._next[start] + rows.uniform(*m.duration_range_s, start)
+            self._factor[start] = rows.uniform(*m.alpha_factor_range, start)
+            self._tfreq[start] = rows.uniform(*m.trembling_freq_range_hz, start)
             self._count[start] += 1
         self._walk[~self._on] += tgt.control_dt
         on = self._on
@@ -375,10 +407,10 @@ class Festination(Impairment):
         self._next = np.zeros(n)
         self._gain = np.zeros(n)
         self._count = np.zeros(n, dtype=np.int64)
+        self._rows = _RowStreams(n)
 
     def _reset(self, rng: np.random.Generator, sel: np.ndarray) -> None:
-        if sel.all():
-            self._rng = _child(rng)
+        self._rows.seed(rng, sel)
         self._on[sel] = False
         self._phi[sel] = 0.0
         self._gain[sel] = 0.0
@@ -393,7 +425,7 @@ class Festination(Impairment):
             lo, hi = m.ramp_cycles_range
             self._on[start] = True
             self._phi[start] = 0.0
-            self._len[start] = self._rng.integers(lo, hi + 1, int(start.sum()))
+            self._len[start] = self._rows.integers(lo, hi + 1, start)
             self._count[start] += 1
         on = self._on
         self._gain = np.where(on, m.freq_gain * np.minimum(self._phi / self._len, 1.0), 0.0)
@@ -409,7 +441,7 @@ class Festination(Impairment):
             done[on] = self._phi[on] >= self._len[on]
             if np.any(done):
                 self._on[done] = False
-                self._next[done] = t[done] + dt + _exp_waits(self._rng, m.onset_hazard_per_s, int(done.sum()))
+                self._next[done] = t[done] + dt + self._rows.exp_waits(m.onset_hazard_per_s, done)
 
     def state_info(self) -> dict[str, np.ndarray]:
         return {
@@ -458,10 +490,10 @@ class Variability(Impairment):
         self._ou_i = _OU(m.i_inj_sd, m.tau_s, dt)
         self._xs = np.zeros(n)
         self._xi = np.zeros(n)
+        self._rows = _RowStreams(n)
 
     def _reset(self, rng: np.random.Generator, sel: np.ndarray) -> None:
-        if sel.all():
-            self._rng = _child(rng)
+        self._rows.seed(rng, sel)
         k = int(sel.sum())
         self._xs[sel] = self._ou_s.start(rng, k)
         self._xi[sel] = self._ou_i.start(rng, k)
@@ -470,8 +502,8 @@ class Variability(Impairment):
         old = command[:, :, CMD_SIGMA_S].copy()
         command[:, :, CMD_SIGMA_S] = clip_sigma_s(old * np.exp(self._xs)[:, None], old)
         command[:, :, CMD_I_INJ] += self._xi[:, None]
-        self._xs = self._ou_s.step(self._xs, self._rng)
-        self._xi = self._ou_i.step(self._xi, self._rng)
+        self._xs = self._ou_s.step(self._xs, self._rows)
+        self._xi = self._ou_i.step(self._xi, self._rows)
 
     def state_info(self) -> dict[str, np.ndarray]:
         return {"variability_sigma_s_noise": self._xs.copy(), "variability_i_inj_noise": self._xi.copy()}

@@ -1,0 +1,218 @@
+"""The batched engine behind both the single and the vector hip-swing env.
+
+Every environment quantity has a leading axis of ``n`` environments; a single env is ``n = 1``. The engine wires
+the closed loop (:mod:`nms_gym.loop`), the task (:mod:`nms_gym.tasks`), the impairments
+(:mod:`nms_gym.impairments`) and the specs (:mod:`nms_gym.envs.spec`) together; it holds no model equations.
+Randomness: one ``numpy.random.Generator`` per environment row, used only when that row is reset, so a batch of
+``n`` rows seeded ``s, s+1, …`` is bit-for-bit the same as ``n`` single envs with those seeds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+
+from ..body import layout
+from ..impairments import ImpairmentTarget, build_impairments
+from ..loop import ClosedLoop, LoopConfig, LoopModifiers
+from ..metrics import clinical_metrics
+from ..tasks import REWARD_TERMS, SwingTrackingTask, TaskParams
+from . import spec
+
+NEUTRAL_COMMAND = np.array([0.0, 10.0, 1.0, 0.0])  # i_inj, sigma_s, alpha_MLR, theta_MLR: the paper's constant command
+ACTIVITY_REF_RAD = 1.0  # rad, peak-to-peak swing counted as full activity (tremor gate = 1 - activity)
+HISTORY_S = 2.5  # s, longest window of the amplitude estimate (a period beyond it is cut to it)
+TRACE_CAPACITY = 20_000  # control steps of hip angle kept per episode for the clinical metrics
+
+
+@dataclasses.dataclass(frozen=True)
+class EngineConfig:
+    """Resolved construction arguments (all JSON-friendly)."""
+
+    control_dt: float
+    substep: float | None
+    impairments: Any
+    task: dict | None
+    initial_noise: float
+    max_episode_steps: int | None
+
+
+class HipSwingEngine:
+    """``n`` hip-swing environments advanced together."""
+
+    def __init__(self, n: int, cfg: EngineConfig):
+        if not isinstance(n, int) or n < 1:
+            raise ValueError(f"num_envs: expected a positive integer, got {n!r}")
+        if not (math.isfinite(cfg.control_dt) and cfg.control_dt > 0):
+            raise ValueError(f"control_dt: expected a positive number of seconds, got {cfg.control_dt!r}")
+        if not (math.isfinite(cfg.initial_noise) and cfg.initial_noise >= 0):
+            raise ValueError(f"initial_noise: expected a non-negative angle in rad, got {cfg.initial_noise!r}")
+        self.n = n
+        self.cfg = cfg
+        loop_cfg = LoopConfig.hip_swing()
+        if cfg.substep is not None:
+            loop_cfg = dataclasses.replace(loop_cfg, substep=float(cfg.substep))
+        nsub = cfg.control_dt / loop_cfg.substep
+        if abs(nsub - round(nsub)) > 1e-9 or round(nsub) < 1:
+            raise ValueError(
+                f"control_dt: must be a positive multiple of the integrator substep {loop_cfg.substep} s, got {cfg.control_dt}"
+            )
+        self.nsub = round(nsub)
+        base = ClosedLoop(loop_cfg)
+        self.target = ImpairmentTarget(
+            flexors=base.flexor_muscles, extensors=base.extensor_muscles, n_cpg=base.n_cpg,
+            substep_dt=loop_cfg.substep, control_dt=cfg.control_dt,
+        )  # fmt: skip
+        self.impairments = build_impairments(cfg.impairments, self.target)
+        params = base.body.params
+        for imp in self.impairments:
+            params = imp.body_params(params)
+        self.loop = base if params == base.body.params else base.with_body_params(params)
+        tp = TaskParams.default() if not cfg.task else TaskParams.default().updated(dict(cfg.task))
+        history = int(math.ceil(HISTORY_S / cfg.control_dt)) + 2
+        self.task = SwingTrackingTask(tp, n, cfg.control_dt, history)
+
+        leg = self.loop.config.cpgs[0].joint[0]  # "R" or "L"
+        self.joints = [layout.dof_index(f"{leg}_{j}") for j in ("hip", "knee", "ankle")]
+        self.flexor = self.loop.flexor_muscles[0]
+        self.extensor = self.loop.extensor_muscles[0]
+        self.fmax = np.array([self.loop.body.params.muscles[i].fmax for i in (self.flexor, self.extensor)])
+
+        self.state = self.loop.initial_state(n)
+        self.cmd = self.loop.command_buffer(n)
+        self.mods = LoopModifiers(n)
+        self.command = np.tile(NEUTRAL_COMMAND, (n, self.loop.n_cpg, 1))  # effective physical command
+        self.agent_command = np.tile(NEUTRAL_COMMAND, (n, 1))
+        self.prev_action = np.tile(spec.to_normalised(NEUTRAL_COMMAND), (n, 1))
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.trace = np.zeros((n, TRACE_CAPACITY + 1))
+        self.failed = np.zeros(n, dtype=bool)
+        for imp in self.impairments:  # allocate their per-env state; every row is re-drawn at its reset
+            imp.reset(np.random.default_rng(0), n)
+        self._x0_cache: dict[tuple[float, ...], np.ndarray] = {}
+
+    # ------------------------------------------------------------------------------------------------------------
+    def _initial_body(self, q_joints: np.ndarray) -> np.ndarray:
+        key = tuple(np.round(q_joints, 12))
+        if key not in self._x0_cache:
+            q = np.zeros(layout.NDOF)
+            q[:3] = self.loop.config.fixed_trunk
+            q[3:] = q_joints
+            self._x0_cache[key] = self.loop.body.initial_state(q)
+        return self._x0_cache[key]
+
+    def reset_rows(self, rows: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        """Start new episodes in ``rows``, drawing all their randomness from ``rngs`` (one per row)."""
+        rows = np.asarray(rows, dtype=np.int64)
+        mask = np.zeros(self.n, dtype=bool)
+        mask[rows] = True
+        self.loop.reset_rows(self.state, mask)
+        base = np.asarray(self.loop.config.initial_joint_angles)
+        for i, rng in zip(rows, rngs, strict=True):
+            noise = rng.uniform(-self.cfg.initial_noise, self.cfg.initial_noise, 2)
+            q = base.copy()
+            q[0] += noise[0]  # hip
+            q[1] += noise[1]  # knee
+            self.state.y[i, : layout.NSTATES] = self._initial_body(q)
+            self.state.hist[i] = self.state.y[i, self.loop.jdof][:, None]
+        self.agent_command[rows] = NEUTRAL_COMMAND
+        self.command[rows] = NEUTRAL_COMMAND
+        self.prev_action[rows] = spec.to_normalised(NEUTRAL_COMMAND)
+        self.steps[rows] = 0
+        self.failed[rows] = False
+        hip = self.state.y[:, self.joints[0]]
+        self.task.reset_rows(rows, rngs, hip)
+        for imp in self.impairments:
+            for i, rng in zip(rows, rngs, strict=True):
+                imp.reset(rng, self.n, mask=np.eye(1, self.n, i, dtype=bool)[0])
+        self.trace[rows, 0] = hip[rows]
+        # outputs (excitations, layers, forces) at the initial state: a zero-substep advance
+        self.mods.reset()
+        self.loop.write_commands(self.cmd, self.command)
+        self.loop.advance(self.state, self.cmd, self.mods, 0)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Advance all rows one control step. Returns (reward terms dict, total reward, terminated, info arrays)."""
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (self.n, len(spec.ACTIONS)):
+            raise ValueError(f"action: expected shape {(self.n, len(spec.ACTIONS))}, got {action.shape}")
+        if not np.all(np.isfinite(action)):
+            bad = np.argwhere(~np.isfinite(action))
+            raise ValueError(f"action: non-finite values at {bad.tolist()} (expected finite numbers in [-1, 1])")
+        action = np.clip(action, -1.0, 1.0)
+        self.agent_command[:] = spec.to_physical(action)
+        self.command[:] = self.agent_command[:, None, :]
+        self.mods.reset()
+        if self.impairments:
+            activity = np.clip(self.task.amp_est / ACTIVITY_REF_RAD, 0.0, 1.0)
+            for imp in self.impairments:
+                imp.apply(self.state.t, self.command, self.mods, activity)
+        self.loop.write_commands(self.cmd, self.command)
+        self.loop.advance(self.state, self.cmd, self.mods, self.nsub)
+        self.failed = self.state.status > 0
+        hip = self.state.y[:, self.joints[0]]
+        self.task.update(self.state.t, hip)
+        u = self.state.u[:, [self.flexor, self.extensor]]
+        terms = self.task.reward(u, action, self.prev_action)
+        reward = SwingTrackingTask.total(terms)
+        self.prev_action[:] = action
+        self.steps += 1
+        k = np.minimum(self.steps, TRACE_CAPACITY)
+        self.trace[np.arange(self.n), k] = hip
+        return terms, reward, self.failed.copy(), self.info(terms)
+
+    # ------------------------------------------------------------------------------------------------------------
+    def observation(self) -> np.ndarray:
+        """(n, n_obs) float32 observations."""
+        y, lay = self.state.y, self.state.layers[:, 0]
+        j = self.joints
+        fl, ex = self.flexor, self.extensor
+        period = np.where(np.isfinite(self.task.period_est), self.task.period_est, 0.0)
+        phys = np.concatenate(
+            [
+                y[:, j], y[:, [9 + j[0], 9 + j[1], 9 + j[2]]], y[:, 50:54], lay[:, 0:4],
+                y[:, [34 + fl, 34 + ex]], y[:, [18 + fl, 18 + ex]], self.state.forces[:, [fl, ex]] / self.fmax,
+                self.task.target, period[:, None], self.task.amp_est[:, None], self.prev_action,
+            ],
+            axis=1,
+        )  # fmt: skip
+        return spec.normalise_observation(phys)
+
+    def info(self, terms: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+        """Per-row info arrays (physical units)."""
+        y = self.state.y
+        info = {
+            "time": self.state.t.copy(),
+            "hip_angle": y[:, self.joints[0]].copy(),
+            "knee_angle": y[:, self.joints[1]].copy(),
+            "ankle_angle": y[:, self.joints[2]].copy(),
+            "command": self.agent_command.copy(),
+            "effective_command": self.command[:, 0, :].copy(),
+            "excitation_flexor": self.state.u[:, self.flexor].copy(),
+            "excitation_extensor": self.state.u[:, self.extensor].copy(),
+            "target_period_s": self.task.target[:, 0].copy(),
+            "target_amplitude_rad": self.task.target[:, 1].copy(),
+            "period_estimate_s": np.where(np.isfinite(self.task.period_est), self.task.period_est, 0.0),  # 0 = unknown
+            "amplitude_estimate_rad": self.task.amp_est.copy(),
+        }
+        if terms is not None:
+            for k in REWARD_TERMS:
+                info[k] = terms[k]
+        for imp in self.impairments:
+            for k, v in imp.state_info().items():
+                info[k] = np.asarray(v).copy()
+        return info
+
+    def episode_metrics(self, row: int) -> dict[str, float]:
+        """Clinical metrics of the current episode of ``row`` (hip angle at the control rate)."""
+        k = int(min(self.steps[row], TRACE_CAPACITY))
+        t = np.arange(k + 1) * self.cfg.control_dt
+        return clinical_metrics(t, self.trace[row, : k + 1])
+
+    def body_stick(self, row: int) -> tuple[np.ndarray, np.ndarray]:
+        """Stick-figure points (20) and activations (16) of ``row`` for rendering."""
+        x = self.state.y[row, : layout.NSTATES]
+        return self.loop.body.dynamics(x, np.zeros(layout.NMUS)).stick, x[layout.ACT]

@@ -1,0 +1,115 @@
+"""Action and observation specifications: one table each, from which the spaces, the mappings and the docstring
+tables are built (no bound is typed twice)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium import spaces
+
+
+@dataclass(frozen=True)
+class ActionEntry:
+    name: str
+    unit: str
+    low: float  # physical value at action -1
+    high: float  # physical value at action +1
+    source: str
+
+
+ACTIONS: tuple[ActionEntry, ...] = (
+    ActionEntry("i_inj", "1 (current units; +F, -E)", -4.0, 4.0,
+                "cpg_model.md: the Hamker BG port drives the current factor in [-4, 4]; |i| >= 10 silences the cell"),
+    ActionEntry("sigma_s", "1", 6.0, 25.0,
+                "cpg_parameters.toml sigma_s_range: periods 1.91 s to 0.62 s; plateau (no rhythm) below ~4.3"),
+    ActionEntry("alpha_MLR", "1", 0.0, 2.0,
+                "PF gain; 0 deletes the rhythm at PF while RG runs on, 1 is the author's default"),
+    ActionEntry("theta_MLR", "1 (V units)", -4.0, 4.0,
+                "cpg_parameters.toml theta_MLR_range: PF duty cycle ~0.78 to ~0.22"),
+)  # fmt: skip
+ACTION_LOW = np.array([a.low for a in ACTIONS])
+ACTION_HIGH = np.array([a.high for a in ACTIONS])
+
+
+def action_space() -> spaces.Box:
+    """``Box(-1, 1, (4,), float32)``."""
+    return spaces.Box(-1.0, 1.0, (len(ACTIONS),), np.float32)
+
+
+def to_physical(action: np.ndarray) -> np.ndarray:
+    """Affine map of normalised actions (..., 4) in [-1, 1] (clipped) to physical commands (..., 4)."""
+    a = np.clip(action, -1.0, 1.0)
+    return ACTION_LOW + (a + 1.0) * 0.5 * (ACTION_HIGH - ACTION_LOW)
+
+
+def to_normalised(command: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`to_physical` (no clipping)."""
+    return 2.0 * (np.asarray(command) - ACTION_LOW) / (ACTION_HIGH - ACTION_LOW) - 1.0
+
+
+@dataclass(frozen=True)
+class ObsEntry:
+    name: str
+    unit: str  # of the physical quantity
+    scale: float  # observation = physical / scale, then clipped to [low, high]
+    low: float
+    high: float
+    description: str
+
+
+OBSERVATIONS: tuple[ObsEntry, ...] = (
+    ObsEntry("hip_angle", "rad", np.pi, -1.0, 1.0, "driven hip angle / pi (+ = flexion)"),
+    ObsEntry("knee_angle", "rad", np.pi, -1.0, 1.0, "driven knee angle / pi (+ = hyperextension, flexion < 0)"),
+    ObsEntry("ankle_angle", "rad", np.pi, -1.0, 1.0, "driven ankle angle / pi (+ = dorsiflexion)"),
+    ObsEntry("hip_speed", "rad/s", 10.0, -5.0, 5.0, "hip angular velocity / 10 rad/s"),
+    ObsEntry("knee_speed", "rad/s", 10.0, -5.0, 5.0, "knee angular velocity / 10 rad/s"),
+    ObsEntry("ankle_speed", "rad/s", 10.0, -5.0, 5.0, "ankle angular velocity / 10 rad/s"),
+    ObsEntry("V_F", "1", 10.0, -3.0, 3.0, "flexor RG membrane potential / 10"),
+    ObsEntry("q_F", "1", 100.0, -3.0, 3.0, "flexor RG slow current / 100"),
+    ObsEntry("V_E", "1", 10.0, -3.0, 3.0, "extensor RG membrane potential / 10"),
+    ObsEntry("q_E", "1", 100.0, -3.0, 3.0, "extensor RG slow current / 100"),
+    ObsEntry("PF_F", "1", 1.0, 0.0, 1.0, "flexor pattern-formation output"),
+    ObsEntry("PF_E", "1", 1.0, 0.0, 1.0, "extensor pattern-formation output"),
+    ObsEntry("MN_F", "1", 1.0, 0.0, 1.0, "flexor motoneuron output (Iliopsoas excitation before impairments)"),
+    ObsEntry("MN_E", "1", 1.0, 0.0, 1.0, "extensor motoneuron output (Glutei excitation before impairments)"),
+    ObsEntry("act_flexor", "1", 1.0, 0.0, 1.0, "Iliopsoas active state a"),
+    ObsEntry("act_extensor", "1", 1.0, 0.0, 1.0, "Glutei active state a"),
+    ObsEntry("lce_flexor", "Lceopt", 1.0, 0.0, 3.0, "Iliopsoas CE length / Lceopt"),
+    ObsEntry("lce_extensor", "Lceopt", 1.0, 0.0, 3.0, "Glutei CE length / Lceopt"),
+    ObsEntry("force_flexor", "Fmax", 1.0, -0.1, 2.0, "Iliopsoas force / Fmax"),
+    ObsEntry("force_extensor", "Fmax", 1.0, -0.1, 2.0, "Glutei force / Fmax"),
+    ObsEntry("target_period", "s", 2.0, 0.0, 2.0, "target swing period / 2 s"),
+    ObsEntry("target_amplitude", "rad", 1.0, 0.0, 2.0, "target peak-to-peak hip angle / 1 rad"),
+    ObsEntry("period_estimate", "s", 2.0, 0.0, 2.0, "current period estimate / 2 s (0 while unknown)"),
+    ObsEntry("amplitude_estimate", "rad", 1.0, 0.0, 2.0, "current peak-to-peak estimate / 1 rad"),
+    ObsEntry("prev_i_inj", "1", 1.0, -1.0, 1.0, "previous normalised action: i_inj"),
+    ObsEntry("prev_sigma_s", "1", 1.0, -1.0, 1.0, "previous normalised action: sigma_s"),
+    ObsEntry("prev_alpha_MLR", "1", 1.0, -1.0, 1.0, "previous normalised action: alpha_MLR"),
+    ObsEntry("prev_theta_MLR", "1", 1.0, -1.0, 1.0, "previous normalised action: theta_MLR"),
+)
+OBS_SCALE = np.array([o.scale for o in OBSERVATIONS])
+OBS_LOW = np.array([o.low for o in OBSERVATIONS], dtype=np.float32)
+OBS_HIGH = np.array([o.high for o in OBSERVATIONS], dtype=np.float32)
+
+
+def observation_space() -> spaces.Box:
+    """Finite-bounded ``Box`` (float32) of ``len(OBSERVATIONS)`` normalised quantities."""
+    return spaces.Box(OBS_LOW, OBS_HIGH, (len(OBSERVATIONS),), np.float32)
+
+
+def normalise_observation(physical: np.ndarray) -> np.ndarray:
+    """(..., n_obs) physical quantities (in the units above) → float32 observation within the bounds."""
+    return np.clip(physical / OBS_SCALE, OBS_LOW, OBS_HIGH).astype(np.float32)
+
+
+def markdown_tables() -> str:
+    """The action and observation tables (for docs)."""
+    lines = ["| index | action | unit | value at -1 | value at +1 |", "|---|---|---|---|---|"]
+    lines += [f"| {i} | {a.name} | {a.unit} | {a.low:g} | {a.high:g} |" for i, a in enumerate(ACTIONS)]
+    lines += ["", "| index | observation | physical unit | scale | bounds |", "|---|---|---|---|---|"]
+    lines += [
+        f"| {i} | {o.name} — {o.description} | {o.unit} | {o.scale:g} | [{o.low:g}, {o.high:g}] |"
+        for i, o in enumerate(OBSERVATIONS)
+    ]
+    return "\n".join(lines)
