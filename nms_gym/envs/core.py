@@ -58,7 +58,8 @@ class HipSwingEngine:
         nsub = cfg.control_dt / loop_cfg.substep
         if abs(nsub - round(nsub)) > 1e-9 or round(nsub) < 1:
             raise ValueError(
-                f"control_dt: must be a positive multiple of the integrator substep {loop_cfg.substep} s, got {cfg.control_dt}"
+                f"control_dt: must be a positive multiple of the integrator substep {loop_cfg.substep} s, "
+                f"got {cfg.control_dt}"
             )
         self.nsub = round(nsub)
         base = ClosedLoop(loop_cfg)
@@ -72,7 +73,7 @@ class HipSwingEngine:
             params = imp.body_params(params)
         self.loop = base if params == base.body.params else base.with_body_params(params)
         tp = TaskParams.default() if not cfg.task else TaskParams.default().updated(dict(cfg.task))
-        history = int(math.ceil(HISTORY_S / cfg.control_dt)) + 2
+        history = math.ceil(HISTORY_S / cfg.control_dt) + 2
         self.task = SwingTrackingTask(tp, n, cfg.control_dt, history)
 
         leg = self.loop.config.cpgs[0].joint[0]  # "R" or "L"

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import logging
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -106,7 +106,7 @@ class HipSwingEnv(gym.Env):
     * v0: initial version (nms_gym 0.1).
     """
 
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": round(1.0 / CONTROL_DT)}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": round(1.0 / CONTROL_DT)}
 
     def __init__(
         self,
@@ -204,7 +204,7 @@ class HipSwingVectorEnv(VectorEnv):
     ``s + i``, so the batch is bit-for-bit equal to ``num_envs`` single envs reset with those seeds.
     """
 
-    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(
         self,
