@@ -147,7 +147,7 @@ def test_custom_profile_file_and_list_forms(tmp_path):
         "params = { alpha_factor = 0.5 }\n"
     )
     (imp,) = build_impairments(p, TARGET)
-    assert imp.severity == "severe" and imp.magnitudes.alpha_factor == 0.5 and imp.magnitudes.mn_gain == 0.75
+    assert imp.severity == "severe" and imp.magnitudes.alpha_factor == 0.5 and imp.magnitudes.mn_gain == 0.9
     (imp2,) = build_impairments(str(p), TARGET)
     assert imp2.magnitudes == imp.magnitudes
     obj = Weakness("mild")
@@ -170,7 +170,8 @@ def test_magnitudes_file_complete_and_commented():
         assert sorted(sev for n, sev in tables if n == name) == sorted(SEVERITIES)
     for line in text.splitlines():
         if "=" in line and not line.lstrip().startswith("#"):
-            assert "#" in line and re.search(r"\[(notes|design|derived)", line), f"no unit/source comment: {line}"
+            source = re.search(r"\[(notes|design|derived|calibrated)", line)
+            assert "#" in line and source, f"no unit/source comment: {line}"
     for name in IMPAIRMENT_NAMES:  # every severity parses
         for sev in SEVERITIES:
             make_impairment(name, sev)
@@ -178,7 +179,7 @@ def test_magnitudes_file_complete_and_commented():
 
 def test_overrides_and_validation():
     imp = Hypokinesia("moderate", alpha_factor=0.5)
-    assert imp.magnitudes.alpha_factor == 0.5 and imp.magnitudes.mn_gain == 0.85
+    assert imp.magnitudes.alpha_factor == 0.5 and imp.magnitudes.mn_gain == 0.95
     assert "alpha_factor=0.5" in repr(imp)
     with pytest.raises(ConfigError, match=r"alpha_facter.*alpha_factor"):
         Hypokinesia("moderate", alpha_facter=0.5)
@@ -202,8 +203,8 @@ def test_overrides_and_validation():
 # ----------------------------------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("sev", "alpha", "gain", "red"), [("mild", 0.9, 0.95, 0.0), ("moderate", 0.75, 0.85, 0.1),
-                                                          ("severe", 0.6, 0.75, 0.2)])
+@pytest.mark.parametrize(("sev", "alpha", "gain", "red"), [("mild", 0.95, 0.97, 0.0), ("moderate", 0.9, 0.95, 0.1),
+                                                          ("severe", 0.85, 0.9, 0.2)])
 def test_hypokinesia(sev, alpha, gain, red):
     imp = _ready(Hypokinesia(sev))
     cmd, mods = _step([imp], 1.0, 4)
@@ -218,7 +219,7 @@ def test_hypokinesia(sev, alpha, gain, red):
 
 
 @pytest.mark.parametrize(
-    ("sev", "tonic", "factor"), [("mild", 0.03, 1.2), ("moderate", 0.07, 1.4), ("severe", 0.15, 1.6)]
+    ("sev", "tonic", "factor"), [("mild", 0.03, 1.2), ("moderate", 0.07, 1.4), ("severe", 0.08, 1.6)]
 )
 def test_rigidity(sev, tonic, factor):
     imp = _ready(Rigidity(sev), n=3)
@@ -329,7 +330,8 @@ def test_freezing_hazard_and_episodes():
     assert durations.size > 500 and durations.min() >= 1.0 - dt and durations.max() <= 10.0 + dt
     assert durations.mean() == pytest.approx(5.5, rel=0.1)
     factors = np.array(factors)
-    assert factors.min() >= 0.2 and factors.max() <= 0.4
+    assert factors.min() >= 0.0 and factors.max() <= 0.1
+    assert factors.min() < 0.01 and factors.max() > 0.09  # drawn over the whole range
 
 
 def test_freezing_mild_never_freezes_and_trembling_optional():
@@ -341,7 +343,7 @@ def test_freezing_mild_never_freezes_and_trembling_optional():
     cmd, mods = _step([quiet], 0.02, 5)  # the onset (drawn at ~1 us) takes effect at the first step after it
     assert quiet.state_info()["freezing"].all()
     np.testing.assert_array_equal(mods.tremor_amp, 0.0)
-    assert np.all(cmd[:, 0, 2] <= 0.4)
+    assert np.all(cmd[:, 0, 2] <= 0.1)
 
 
 @pytest.mark.parametrize("sev", SEVERITIES)
@@ -399,12 +401,12 @@ def test_composition_rules():
     imps = [_ready(Hypokinesia("moderate"), n), _ready(Hypokinesia("severe"), n), _ready(Rigidity("mild"), n),
             _ready(Rigidity("severe"), n), _ready(Tremor("mild"), n), _ready(Freezing("severe", hazard_per_s=1e6), n)]
     cmd, mods = _step(imps, 0.02, n)
-    np.testing.assert_allclose(mods.mn_gain[:, :2], 0.85 * 0.75)  # gains multiply
-    np.testing.assert_allclose(mods.u_tonic[:, :2], 0.03 + 0.15)  # tonic adds
+    np.testing.assert_allclose(mods.mn_gain[:, :2], 0.95 * 0.9)  # gains multiply
+    np.testing.assert_allclose(mods.u_tonic[:, :2], 0.03 + 0.08)  # tonic adds
     np.testing.assert_allclose(mods.tremor_amp[:, :2], 0.02 + 0.08)  # tremor amplitudes add
     f_trembling = imps[-1]._tfreq
     np.testing.assert_allclose(mods.tremor_freq, f_trembling)  # the stronger source sets the frequency
-    np.testing.assert_allclose(cmd[:, 0, 2], 0.75 * 0.6 * imps[-1].state_info()["freezing_alpha_factor"])
+    np.testing.assert_allclose(cmd[:, 0, 2], 0.9 * 0.85 * imps[-1].state_info()["freezing_alpha_factor"])
     np.testing.assert_array_equal(cmd[:, 0, 0], 0.0)
 
 

@@ -6,7 +6,7 @@ name               effect
 hypokinesia        α_MLR ×, MN output gain × (driven muscles), i_inj offset shrunk towards 0
 rigidity           tonic excitation + on both driven muscles; passive stiffness × (body_params)
 tremor             4–6 Hz antiphase MN drive (flexors phase 0, extensors π), amplitude × (1 − activity)
-freezing           Poisson episodes (1–10 s): α_MLR × 0.2–0.4, i_inj collapses, optional 3–8 Hz trembling
+freezing           Poisson episodes (1–10 s): α_MLR × 0–0.1, i_inj collapses, optional 3–8 Hz trembling
 festination        runs of 5–10 cycles: σs ramps to +10/20/30 % frequency, α_MLR decays per cycle, reset
 variability        Ornstein–Uhlenbeck noise on log σs and on i_inj
 sensor_delay       extra delay of the sensed joint angle, in integrator substeps
