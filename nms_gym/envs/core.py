@@ -23,8 +23,11 @@ from ..tasks import REWARD_TERMS, SwingTrackingTask, TaskParams
 from . import spec
 
 NEUTRAL_COMMAND = np.array([0.0, 10.0, 1.0, 0.0])  # i_inj, sigma_s, alpha_MLR, theta_MLR: the paper's constant command
-ACTIVITY_REF_RAD = 1.0  # rad, peak-to-peak swing counted as full activity (tremor gate = 1 - activity)
+# rad, peak-to-peak hip swing counted as full activity (tremor gate = 1 - activity): a 1 rad swing halves a resting
+# tremor [design]
+ACTIVITY_REF_RAD = 2.0
 HISTORY_S = 2.5  # s, longest window of the amplitude estimate (a period beyond it is cut to it)
+METRICS_WARMUP_S = 3.0  # s, start of the episode excluded from the clinical metrics (the rhythm's start-up transient)
 TRACE_CAPACITY = 20_000  # control steps of hip angle kept per episode for the clinical metrics
 
 
@@ -208,10 +211,10 @@ class HipSwingEngine:
         return info
 
     def episode_metrics(self, row: int) -> dict[str, float]:
-        """Clinical metrics of the current episode of ``row`` (hip angle at the control rate)."""
+        """Clinical metrics of the current episode of ``row`` (hip angle at the control rate, after the warm-up)."""
         k = int(min(self.steps[row], TRACE_CAPACITY))
         t = np.arange(k + 1) * self.cfg.control_dt
-        return clinical_metrics(t, self.trace[row, : k + 1])
+        return clinical_metrics(t, self.trace[row, : k + 1], t_from=min(METRICS_WARMUP_S, 0.5 * t[-1]))
 
     def body_stick(self, row: int) -> tuple[np.ndarray, np.ndarray]:
         """Stick-figure points (20) and activations (16) of ``row`` for rendering."""

@@ -99,7 +99,7 @@ class HipSwingEnv(gym.Env):
     | ``impairments`` | None | PD profile name (``"mild"``, ``"moderate"``, ``"severe"``, ``"tremor"`` …), a path, or a list |
     | ``task`` | None | overrides of the task parameters, e.g. ``{"w_effort": 0.0, "period_range": [1.0, 1.2]}`` |
     | ``initial_noise`` | 0.05 | rad, half-width of the initial hip/knee perturbation |
-    | ``max_episode_steps`` | 1000 | the registration's episode length, so the env knows its last step (the clinical metrics go in that step's ``info``); truncation itself is done by Gymnasium's ``TimeLimit`` |
+    | ``episode_steps`` | 1000 | the episode length the env assumes when it puts the clinical metrics in the last step's ``info`` (registered equal to ``max_episode_steps``; truncation itself is done by Gymnasium's ``TimeLimit``, so pass both to change the length: ``gym.make(id, max_episode_steps=N, episode_steps=N)``); ``env.unwrapped.engine.episode_metrics(0)`` gives them at any time |
     | ``render_mode`` | None | ``"rgb_array"`` (480×480 uint8 stick figure) or ``"human"`` (a matplotlib window where a display exists; headless, the frames are kept in ``env.unwrapped.last_frame``) |
 
     ## Version History
@@ -115,7 +115,7 @@ class HipSwingEnv(gym.Env):
         impairments: Any = None,
         task: dict | None = None,
         initial_noise: float = 0.05,
-        max_episode_steps: int | None = None,
+        episode_steps: int | None = None,
         render_mode: str | None = None,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -123,9 +123,9 @@ class HipSwingEnv(gym.Env):
                 f"render_mode: expected one of {self.metadata['render_modes']} or None, got {render_mode!r}"
             )
         self.render_mode = render_mode
-        if max_episode_steps is not None and (not isinstance(max_episode_steps, int) or max_episode_steps < 1):
-            raise ValueError(f"max_episode_steps: expected a positive integer or None, got {max_episode_steps!r}")
-        self._cfg = EngineConfig(control_dt, substep, impairments, task, initial_noise, max_episode_steps)
+        if episode_steps is not None and (not isinstance(episode_steps, int) or episode_steps < 1):
+            raise ValueError(f"episode_steps: expected a positive integer or None, got {episode_steps!r}")
+        self._cfg = EngineConfig(control_dt, substep, impairments, task, initial_noise, episode_steps)
         self._engine = HipSwingEngine(1, self._cfg)
         self.metadata = {**self.metadata, "render_fps": 1.0 / control_dt}
         self.action_space = spec.action_space()
@@ -198,7 +198,8 @@ class HipSwingVectorEnv(VectorEnv):
     """``num_envs`` hip-swing environments stepped in one call of the shared compiled loop.
 
     Same arguments as :class:`HipSwingEnv` plus ``num_envs`` and ``max_episode_steps`` (passed by
-    ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")`` from the registration). Autoreset mode
+    ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")`` from the registration); the vector env
+    truncates its sub-envs itself at ``max_episode_steps`` (or ``episode_steps`` when only that is given). Autoreset mode
     ``SAME_STEP``: when a sub-env ends, the returned observation is already the first of its next episode, and the
     last one is in ``info["final_obs"]`` (with ``info["final_info"]``). ``reset(seed=s)`` seeds sub-env ``i`` with
     ``s + i``, so the batch is bit-for-bit equal to ``num_envs`` single envs reset with those seeds.
@@ -215,10 +216,13 @@ class HipSwingVectorEnv(VectorEnv):
         task: dict | None = None,
         initial_noise: float = 0.05,
         max_episode_steps: int | None = None,
+        episode_steps: int | None = None,
         render_mode: str | None = None,
     ):
         if render_mode is not None:
             raise ValueError("render_mode: the vector env does not render; render a single HipSwingEnv instead")
+        if max_episode_steps is None:  # the vector env truncates itself; episode_steps is the single env's twin
+            max_episode_steps = episode_steps
         if max_episode_steps is not None and (not isinstance(max_episode_steps, int) or max_episode_steps < 1):
             raise ValueError(f"max_episode_steps: expected a positive integer or None, got {max_episode_steps!r}")
         self._cfg = EngineConfig(control_dt, substep, impairments, task, initial_noise, max_episode_steps)

@@ -1,0 +1,80 @@
+"""A stable-baselines3 ``VecEnv`` over the native batched env (``pip install 'nms_gym[train]'``).
+
+>>> from nms_gym.envs import HipSwingVectorEnv
+>>> from nms_gym.envs.sb3 import SB3VecEnv
+>>> venv = SB3VecEnv(HipSwingVectorEnv(num_envs=8, max_episode_steps=1000))   # doctest: +SKIP
+>>> model = stable_baselines3.PPO("MlpPolicy", venv)                         # doctest: +SKIP
+
+SB3 autoresets in the same step and expects ``infos[i]["terminal_observation"]`` and
+``infos[i]["TimeLimit.truncated"]``; the native env's ``SAME_STEP`` autoreset maps onto that directly.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+from .hip_swing import HipSwingVectorEnv
+
+
+class SB3VecEnv(VecEnv):
+    """Adapter: :class:`HipSwingVectorEnv` → ``stable_baselines3.common.vec_env.VecEnv`` (no per-env processes)."""
+
+    def __init__(self, venv: HipSwingVectorEnv):
+        if not isinstance(venv, HipSwingVectorEnv):
+            raise TypeError(f"venv: expected HipSwingVectorEnv, got {type(venv).__name__}")
+        self.venv = venv
+        super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+        self._actions: np.ndarray | None = None
+        self._seed: int | None = None
+
+    def reset(self) -> np.ndarray:
+        obs, _ = self.venv.reset(seed=self._seed)
+        self._seed = None
+        return obs
+
+    def seed(self, seed: int | None = None) -> list[int | None]:
+        """Seed the next reset (sub-env ``i`` gets ``seed + i``)."""
+        self._seed = seed
+        return [None if seed is None else seed + i for i in range(self.num_envs)]
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        obs, rew, term, trunc, info = self.venv.step(self._actions)
+        n = self.num_envs
+        infos: list[dict[str, Any]] = [{} for _ in range(n)]
+        scalar_keys = [k for k, v in info.items() if not k.startswith(("final_", "_")) and isinstance(v, np.ndarray)]
+        for i in range(n):
+            for k in scalar_keys:
+                v = info[k][i]
+                infos[i][k] = v.copy() if isinstance(v, np.ndarray) else v.item() if isinstance(v, np.generic) else v
+        done = term | trunc
+        for i in np.flatnonzero(done):
+            final = dict(info["final_info"][i])
+            final["terminal_observation"] = info["final_obs"][i]
+            final["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+            infos[i] = final
+        return obs, rew.astype(np.float32), done, infos
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        return [getattr(self.venv, attr_name)] * len(self._get_indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        setattr(self.venv, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any) -> list[Any]:
+        result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
+        return [result] * len(self._get_indices(indices))
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        return [False] * len(self._get_indices(indices))
+
+    def get_images(self) -> list[np.ndarray]:  # pragma: no cover
+        raise NotImplementedError("the batched env does not render; render a single HipSwingEnv")

@@ -1,0 +1,243 @@
+"""Gymnasium environments: API compliance, determinism, batching, robustness, rewards, PD effects."""
+
+from __future__ import annotations
+
+import pickle
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import nms_gym
+from nms_gym.envs import HipSwingEnv, HipSwingVectorEnv
+from nms_gym.envs.core import NEUTRAL_COMMAND
+from nms_gym.envs.spec import ACTION_HIGH, ACTION_LOW, to_normalised
+from nms_gym.tasks import REWARD_TERMS
+
+IDS = list(nms_gym.ENV_VARIANTS)
+CONSTANT = to_normalised(NEUTRAL_COMMAND).astype(np.float32)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_checkers_pass_with_zero_warnings(env_id):
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make(env_id)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)  # includes the render checks of both declared modes
+        sb3_check_env(env.unwrapped)
+    assert [str(w.message) for w in caught] == []
+    env.close()
+
+
+def _rollout(env, seed, n, rng_seed=0):
+    obs, info = env.reset(seed=seed)
+    rng = np.random.default_rng(rng_seed)
+    out = [(obs, info)]
+    for _ in range(n):
+        out.append(env.step(rng.uniform(-1, 1, 4).astype(np.float32)))
+    return out
+
+
+@pytest.mark.parametrize("env_id", ["nms_gym/HipSwing-v0", "nms_gym/HipSwing-PD-severe-v0"])
+def test_seeded_determinism(env_id):
+    a = _rollout(gym.make(env_id), 123, 60)
+    b = _rollout(gym.make(env_id), 123, 60)
+    c = _rollout(gym.make(env_id), 124, 60)
+    for x, y in zip(a, b, strict=True):
+        for u, v in zip(x, y, strict=True):
+            assert gym.utils.env_checker.data_equivalence(u, v)
+    assert not np.array_equal(a[0][0], c[0][0])  # a different seed gives a different episode
+
+
+def test_pickle_round_trip_continues_identically():
+    env = gym.make("nms_gym/HipSwing-PD-moderate-v0")
+    env.reset(seed=5)
+    for _ in range(30):
+        env.step(CONSTANT)
+    clone = pickle.loads(pickle.dumps(env))
+    for _ in range(30):
+        o1, r1, *_ = env.step(CONSTANT)
+        o2, r2, *_ = clone.step(CONSTANT)
+        np.testing.assert_array_equal(o1, o2)
+        assert r1 == r2
+
+
+@pytest.mark.parametrize("env_id", ["nms_gym/HipSwing-v0", "nms_gym/HipSwing-PD-severe-v0"])
+def test_vector_env_is_bit_for_bit_equal_to_single_envs(env_id):
+    n = 3
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
+    assert isinstance(venv, HipSwingVectorEnv)
+    assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.SAME_STEP
+    # short episodes so the autoreset path is exercised
+    venv = HipSwingVectorEnv(
+        num_envs=n, impairments=nms_gym.ENV_VARIANTS[env_id].get("impairments"), max_episode_steps=40
+    )
+    singles = [gym.make(env_id, max_episode_steps=40, episode_steps=40) for _ in range(n)]
+    ov, iv = venv.reset(seed=7)
+    for i, e in enumerate(singles):
+        o, info = e.reset(seed=7 + i)
+        np.testing.assert_array_equal(ov[i], o)
+        assert iv["hip_angle"][i] == info["hip_angle"]
+    rng = np.random.default_rng(1)
+    resets = 0
+    for _ in range(100):
+        actions = rng.uniform(-1, 1, (n, 4)).astype(np.float32)
+        ov, rv, tv, trv, iv = venv.step(actions)
+        for i, e in enumerate(singles):
+            o, r, te, tr, info = e.step(actions[i])
+            assert r == rv[i] and te == tv[i] and tr == trv[i]
+            for k in REWARD_TERMS:
+                assert info[k] == iv[k][i]
+            if te or tr:
+                np.testing.assert_array_equal(iv["final_obs"][i], o)
+                assert iv["final_info"][i]["clinical_n_cycles"] == info["clinical_n_cycles"]
+                o, _ = e.reset()
+                resets += 1
+            np.testing.assert_array_equal(ov[i], o)
+    assert resets == 2 * n
+
+
+def test_sb3_vecenv_adapter():
+    from stable_baselines3.common.vec_env import VecEnv
+
+    from nms_gym.envs.sb3 import SB3VecEnv
+
+    venv = SB3VecEnv(HipSwingVectorEnv(num_envs=2, max_episode_steps=10))
+    assert isinstance(venv, VecEnv) and venv.num_envs == 2
+    venv.seed(3)
+    obs = venv.reset()
+    assert obs.shape == (2, 28)
+    for _ in range(10):
+        obs, _rew, done, infos = venv.step(np.tile(CONSTANT, (2, 1)))
+    assert done.all() and infos[0]["TimeLimit.truncated"] and infos[0]["terminal_observation"].shape == (28,)
+    assert "clinical_hip_rom_rad" in infos[1]
+
+
+def test_reward_terms_sum_exactly_and_info_units():
+    env = gym.make("nms_gym/HipSwing-v0")
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        a = rng.uniform(-1, 1, 4).astype(np.float32)
+        _, r, _, _, info = env.step(a)
+        total = 0.0
+        for k in REWARD_TERMS:
+            total = total + info[k]
+        assert r == total
+        np.testing.assert_allclose(
+            info["command"], ACTION_LOW + (a.astype(np.float64) + 1) / 2 * (ACTION_HIGH - ACTION_LOW)
+        )
+        assert -4.0 <= r <= 0.0
+        for k in ("hip_angle", "knee_angle", "ankle_angle"):
+            assert isinstance(info[k], float) and abs(info[k]) < np.pi
+
+
+def test_episode_end_truncates_and_reports_clinical_metrics():
+    env = gym.make("nms_gym/HipSwing-v0")
+    env.reset(seed=2)
+    for k in range(nms_gym.EPISODE_STEPS):
+        _, _, term, trunc, info = env.step(CONSTANT)
+        assert not term
+        if k < nms_gym.EPISODE_STEPS - 1:
+            assert not trunc and "clinical_hip_rom_rad" not in info
+    assert trunc
+    # the paper's constant command: a 1.154 s swing of about 0.9 rad, perfectly regular
+    assert info["clinical_swing_period_s"] == pytest.approx(1.154, rel=0.01)
+    assert 0.8 < info["clinical_hip_rom_rad"] < 1.0
+    assert info["clinical_cycle_time_cv"] < 0.01 and info["clinical_n_cycles"] >= 12  # 17 s after the 3 s warm-up
+
+
+def test_bad_actions_and_arguments():
+    env = gym.make("nms_gym/HipSwing-v0")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action: non-finite"):
+        env.step(np.array([0.0, np.nan, 0.0, 0.0], dtype=np.float32))
+    with pytest.raises(ValueError, match=r"action: expected shape \(4,\)"):
+        env.step(np.zeros(3, dtype=np.float32))
+    venv = HipSwingVectorEnv(num_envs=2)
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match="action: non-finite"):
+        venv.step(np.full((2, 4), np.inf))
+    with pytest.raises(ValueError, match=r"impairment|profile"):
+        HipSwingEnv(impairments="parkinsons-ish")
+    with pytest.raises(ValueError, match="control_dt"):
+        HipSwingEnv(control_dt=0.0125)
+    with pytest.raises(ValueError, match="render_mode"):
+        HipSwingEnv(render_mode="ascii")
+    with pytest.raises(Exception, match="w_effrt"):
+        HipSwingEnv(task={"w_effrt": 1.0})
+
+
+def test_rgb_array_render():
+    env = gym.make("nms_gym/HipSwing-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    f0 = env.render()
+    for _ in range(10):
+        env.step(CONSTANT)
+    f1 = env.render()
+    assert f0.shape == (480, 480, 3) and f0.dtype == np.uint8 and not np.array_equal(f0, f1)
+    assert env.metadata["render_fps"] == 50
+    env.close()
+    env.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", IDS)
+def test_extreme_random_actions_stay_finite(env_id):
+    """10^5 env steps per id (100 envs x 1000 steps) of random ±1 corner actions."""
+    n = 100
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(1000):
+        a = rng.choice([-1.0, 1.0], size=(n, 4)).astype(np.float32)
+        obs, rew, term, _trunc, info = venv.step(a)
+        assert not term.any(), info.get("final_info")
+        assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
+        assert np.all(np.isfinite(info["hip_angle"]))
+
+
+def _hip_traces(impairments, action, n=3, steps=3000, seed=11):
+    venv = HipSwingVectorEnv(num_envs=n, impairments=impairments)
+    venv.reset(seed=seed)
+    hips = []
+    for _ in range(steps):
+        _, _, _, _, info = venv.step(np.tile(action, (n, 1)))
+        hips.append(info["hip_angle"].copy())
+    return np.arange(1, steps + 1) * 0.02, np.array(hips).T
+
+
+@pytest.mark.slow
+def test_parkinsonian_direction_under_the_same_constant_command():
+    """Moderate PD: hip ROM -10..-30 % vs healthy and a higher cycle-time CV (the literature's direction)."""
+    from nms_gym.metrics import clinical_metrics
+
+    def metrics(impairments):
+        t, hips = _hip_traces(impairments, CONSTANT)
+        ms = [clinical_metrics(t, h, t_from=10.0) for h in hips]
+        return {k: float(np.mean([m[k] for m in ms])) for k in ms[0]}
+
+    healthy, moderate = metrics(None), metrics("moderate")
+    rom_change = moderate["hip_rom_rad"] / healthy["hip_rom_rad"] - 1.0
+    assert -0.30 <= rom_change <= -0.10, rom_change
+    assert moderate["cycle_time_cv"] > healthy["cycle_time_cv"] + 0.01
+
+
+@pytest.mark.slow
+def test_tremor_adds_power_at_4_to_6_hz():
+    """Resting tremor: 4-6 Hz hip-velocity power rises during the swing and dominates at rest (alpha_MLR = 0)."""
+    from nms_gym.metrics import band_power
+
+    rest = to_normalised(np.array([0.0, 10.0, 0.0, 0.0])).astype(np.float32)
+    for action, factor in ((CONSTANT, 1.1), (rest, 1e6)):
+        powers = {}
+        for imp in (None, "tremor"):
+            t, hips = _hip_traces(imp, action, steps=1500)
+            late = t > 5.0
+            vel = np.gradient(hips[:, late], 0.02, axis=1)
+            powers[imp] = np.mean([band_power(t[late], v, (4.0, 6.0)) for v in vel])
+        assert powers["tremor"] > factor * powers[None], (powers, factor)
