@@ -1,0 +1,119 @@
+"""Evaluation of upper controllers (agents or baselines) on the hip-swing envs, with the task and clinical metrics.
+
+A *policy* is any callable mapping a batch of observations (n, 28) to a batch of normalised actions (n, 4).
+``evaluate_policy`` runs ``episodes`` episodes in parallel in the native batched env, each with its own seed
+``seed + i``, and reports per-episode and aggregate numbers:
+
+* ``return``: the sum of the task reward over the episode;
+* ``period_error`` / ``amplitude_error``: mean relative tracking errors |P_est − P*|/P* and |A_est − A*|/A* over
+  the steps after ``warmup_s`` (steps where no period has been measured yet count as error 1, as in the reward);
+* ``effort``: mean over steps of the mean squared excitation of the two driven muscles;
+* ``clinical_*``: the episode's clinical metrics (:mod:`nms_gym.metrics`) from the env's final info.
+
+Baselines: :func:`constant_policy` (the seed paper's fixed MLR command: i_inj 0, σs 10, α_MLR 1, θ_MLR 0) and
+:func:`random_policy` (uniform random commands, seeded).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from .envs.core import NEUTRAL_COMMAND
+from .envs.spec import to_normalised
+
+Policy = Callable[[np.ndarray], np.ndarray]
+WARMUP_S = 3.0
+
+
+def constant_policy(n_actions: int = 4) -> Policy:
+    """The paper's fixed MLR command, every step."""
+    action = to_normalised(NEUTRAL_COMMAND).astype(np.float32)
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        return np.tile(action, (obs.shape[0], 1))
+
+    return policy
+
+
+def random_policy(seed: int = 0) -> Policy:
+    """Uniform random normalised commands from a seeded generator."""
+    rng = np.random.default_rng(seed)
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        return rng.uniform(-1.0, 1.0, (obs.shape[0], 4)).astype(np.float32)
+
+    return policy
+
+
+def evaluate_policy(
+    policy: Policy,
+    env_id: str = "nms_gym/HipSwing-v0",
+    episodes: int = 8,
+    seed: int = 10_000,
+    env_kwargs: dict[str, Any] | None = None,
+    warmup_s: float = WARMUP_S,
+) -> dict[str, Any]:
+    """Run ``episodes`` full episodes (seeds ``seed + i``); returns ``{"episodes": [...], "mean": ..., "sd": ...}``."""
+    if episodes < 1:
+        raise ValueError(f"episodes: expected a positive integer, got {episodes}")
+    import nms_gym  # noqa: F401  (registers the ids)
+
+    venv = gym.make_vec(env_id, num_envs=episodes, vectorization_mode="vector_entry_point", **(env_kwargs or {}))
+    steps = venv.max_episode_steps
+    obs, info = venv.reset(seed=seed)
+    ret = np.zeros(episodes)
+    perr = np.zeros(episodes)
+    aerr = np.zeros(episodes)
+    effort = np.zeros(episodes)
+    counted = 0
+    finals: list[dict | None] = [None] * episodes
+    for k in range(steps):
+        action = np.asarray(policy(obs), dtype=np.float32)
+        obs, reward, term, _trunc, info = venv.step(action)
+        ret += reward
+        src = info
+        if "final_info" in info:  # the last step: take the values of the episode that ended, not the reset
+            for i in np.flatnonzero(info["_final_info"]):
+                finals[i] = info["final_info"][i]
+        if (k + 1) * venv.engine.cfg.control_dt >= warmup_s:
+            p_est = _field(src, finals, "period_estimate_s")
+            p_t = _field(src, finals, "target_period_s")
+            a_est = _field(src, finals, "amplitude_estimate_rad")
+            a_t = _field(src, finals, "target_amplitude_rad")
+            perr += np.where(p_est > 0, np.minimum(np.abs(p_est - p_t) / p_t, 1.0), 1.0)
+            aerr += np.abs(a_est - a_t) / a_t
+            counted += 1
+        u_f = _field(src, finals, "excitation_flexor")
+        u_e = _field(src, finals, "excitation_extensor")
+        effort += 0.5 * (u_f**2 + u_e**2)
+        if np.any(term):
+            raise RuntimeError(f"evaluation: numerical failure in episode(s) {np.flatnonzero(term).tolist()}")
+    venv.close()
+    per_episode = []
+    for i in range(episodes):
+        row = {
+            "seed": seed + i,
+            "return": float(ret[i]),
+            "period_error": float(perr[i] / max(counted, 1)),
+            "amplitude_error": float(aerr[i] / max(counted, 1)),
+            "effort": float(effort[i] / steps),
+        }
+        row.update({k: float(v) for k, v in (finals[i] or {}).items() if k.startswith("clinical_")})
+        per_episode.append(row)
+    keys = [k for k in per_episode[0] if k != "seed"]
+    mean = {k: float(np.nanmean([r[k] for r in per_episode])) for k in keys}
+    sd = {k: float(np.nanstd([r[k] for r in per_episode])) for k in keys}
+    return {"env_id": env_id, "episodes": per_episode, "mean": mean, "sd": sd}
+
+
+def _field(info: dict, finals: list[dict | None], key: str) -> np.ndarray:
+    """``info[key]`` per env, with the ended episodes' values taken from their final info."""
+    vals = np.array(info[key], dtype=np.float64)
+    for i, f in enumerate(finals):
+        if f is not None:
+            vals[i] = f[key]
+    return vals
