@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench figures clean
+.PHONY: demo test lint bench figures results clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -19,6 +19,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/nms-gym demo --out demo_out
+	$(BIN)/python agents/train.py configs/agents/ppo_demo.toml --out demo_out/training
 
 test: $(STAMP)
 	$(BIN)/ruff check .
@@ -33,6 +34,17 @@ bench: $(STAMP)
 
 figures: $(STAMP)
 	$(BIN)/nms-gym reproduce --out docs/figures
+
+# The README results: PPO (and SAC) over 3 seeds on the healthy and PD variants, then the table.
+SEEDS ?= 0 1 2
+results: $(STAMP)
+	for env in HipSwing-v0 HipSwing-PD-mild-v0 HipSwing-PD-moderate-v0 HipSwing-PD-severe-v0; do for s in $(SEEDS); do \
+	  $(BIN)/python agents/train.py configs/agents/ppo_hip_swing.toml --out runs/ppo/$$env/seed$$s --no-progress-bar \
+	    --set seed=$$s --set env_id=\"nms_gym/$$env\" || exit 1; done; done
+	for env in HipSwing-v0 HipSwing-PD-moderate-v0; do for s in $(SEEDS); do \
+	  $(BIN)/python agents/train.py configs/agents/sac_hip_swing.toml --out runs/sac/$$env/seed$$s --no-progress-bar \
+	    --set seed=$$s --set env_id=\"nms_gym/$$env\" || exit 1; done; done
+	$(BIN)/python agents/results.py runs --out docs/results
 
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache .ruff_cache

@@ -115,18 +115,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print("== 1. body only: gait2de with the trunk held, prescribed excitation ==")
     summary = body_demo(out)
     print(json.dumps(summary, indent=2))
+    print(f"wrote {out / 'body_demo.png'}")
     print("== 2. the seed paper's closed-loop experiment (CPG -> muscles -> hip -> SN) ==")
     ns = argparse.Namespace(
         out=str(out / "reproduce"), duration=60.0, step_time=30.0, sigma_s_before=10.0, sigma_s_after=8.0, i_inj=0.0,
         i_inj_amplitude=0.0, i_inj_frequency=0.0, no_progress=False,
     )  # fmt: skip
-    cmd_reproduce(ns)
-    if not args.skip_training:
-        from .demo_training import run_demo_training
-
-        print("== 3. a short PPO run as surrogate basal ganglia vs the constant command ==")
-        run_demo_training(out / "training")
-    return 0
+    return cmd_reproduce(ns)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -144,9 +139,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     r.add_argument("--i-inj-frequency", type=float, default=0.0, help="frequency of the sinusoidal i_inj (Hz)")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_reproduce)
-    d = sub.add_parser("demo", help="body demo, the paper's experiment, and a short training run")
+    d = sub.add_parser("demo", help="body-only demo and the paper's experiment (make demo adds a short PPO run)")
     d.add_argument("--out", default="demo_out", help="output directory")
-    d.add_argument("--skip-training", action="store_true", help="skip the training part")
     d.set_defaults(func=cmd_demo)
     args = p.parse_args(argv)
     try:
