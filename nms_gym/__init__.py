@@ -30,7 +30,7 @@ for _id, _kwargs in ENV_VARIANTS.items():
             entry_point="nms_gym.envs.hip_swing:HipSwingEnv",
             vector_entry_point="nms_gym.envs.hip_swing:HipSwingVectorEnv",
             max_episode_steps=EPISODE_STEPS,
-            kwargs={**_kwargs, "max_episode_steps": EPISODE_STEPS},
+            kwargs={**_kwargs, "episode_steps": EPISODE_STEPS},
         )
 
 __all__ = ["ENV_VARIANTS", "EPISODE_STEPS", "__version__"]
