@@ -1,0 +1,345 @@
+#!/usr/bin/env python
+"""Benchmarks of the nms_gym environments: single-env and batched steps/s, real-time factors, and MuJoCo's Walker2d.
+
+Run from the repository root::
+
+    .venv/bin/python benchmarks/bench_env.py                  # full (a quiet machine: about 1-2 min)
+    .venv/bin/python benchmarks/bench_env.py --quick          # short runs (CI / development)
+    .venv/bin/python benchmarks/bench_env.py --json out.json  # also write the numbers
+
+Sections (targets from the issue in brackets, each printed with PASS/MISS):
+
+1. every registered id in ``nms_gym.ENV_VARIANTS``: ``gymnasium.make(id)`` steps/s with random actions (reset when
+   an episode ends) and real-time factor = steps/s x control_dt;
+2. the native batched env (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``): env-steps/s at
+   N = 1, 64, 1024 [>= 50 000 env-steps/s per core], at the default 1 ms substep and at 2 ms and 5 ms, the split of
+   the per-env-step cost into the compiled closed loop (``engine.loop.advance``) and the rest (Python), the
+   amortised cost of resetting every row, and the accuracy that coarser substeps give up;
+3. with ``mujoco`` installed (``pip install 'nms_gym[bench]'``): Gymnasium's ``Walker2d-v5`` steps/s and real-time
+   factor in the same run, and the ratio of HipSwing-v0's real-time factor to Walker2d-v5's [>= 3x].
+
+Timing is never part of the tests; see benchmarks/README.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numba
+import numpy as np
+
+# Benchmark the checkout this file is in, whatever is installed (an editable install made before
+# nms_gym/__init__.py existed resolves `nms_gym` as a namespace package without the registrations).
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import nms_gym
+from nms_gym.envs import spec
+from nms_gym.envs.core import NEUTRAL_COMMAND
+
+BASE_ID = "nms_gym/HipSwing-v0"
+TARGET_VEC_PER_CORE = 50_000  # env-steps/s per core [issue]
+TARGET_WALKER_RATIO = 3.0  # HipSwing-v0 RTF / Walker2d-v5 RTF [issue]
+SUBSTEPS = (None, 0.002, 0.005)  # None = the loop file's default (1 ms)
+
+
+def machine_info() -> dict:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        usable = os.cpu_count()
+    try:
+        import mujoco
+
+        mj = mujoco.__version__
+    except ImportError:
+        mj = None
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "cores_usable": usable,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "gymnasium": gym.__version__,
+        "mujoco": mj,
+        "nms_gym": getattr(nms_gym, "__version__", None),
+        "platform": platform.platform(),
+        "loadavg_start": _loadavg(),
+    }
+
+
+def _loadavg() -> list[float] | None:
+    try:
+        return [round(v, 2) for v in os.getloadavg()]
+    except OSError:
+        return None
+
+
+def verdict(ok: bool) -> str:
+    return "PASS" if ok else "MISS"
+
+
+# ---------------------------------------------------------------------------------------------------------------
+def run_single(env: gym.Env, steps: int, warmup: int, seed: int = 0) -> dict:
+    """Steps/s of a single env under uniform random actions (drawn before the clock starts), resetting when done."""
+    rng = np.random.default_rng(seed)
+    space = env.action_space
+    low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+    actions = rng.uniform(low, high, (warmup + steps, *space.shape)).astype(space.dtype)
+    env.reset(seed=seed)
+    for a in actions[:warmup]:
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    resets = 0
+    c0, t0 = time.process_time(), time.perf_counter()
+    for a in actions[warmup:]:
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+            resets += 1
+    wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
+    dt = float(env.unwrapped.dt)
+    return {"steps": steps, "wall_s": wall, "steps_per_s": steps / wall, "dt_s": dt, "rtf": steps / wall * dt,
+            "resets": resets, "cpu_over_wall": cpu / wall}  # fmt: skip
+
+
+def bench_single_envs(quick: bool) -> dict:
+    steps, warmup = (300, 20) if quick else (2000, 100)
+    out = {}
+    for env_id in nms_gym.ENV_VARIANTS:
+        env = gym.make(env_id)
+        out[env_id] = run_single(env, steps, warmup)
+        env.close()
+        r = out[env_id]
+        print(f"    {env_id:34s} {r['steps_per_s']:8.0f} steps/s, {r['rtf']:6.1f}× real time", flush=True)
+    return out
+
+
+def bench_walker(quick: bool) -> dict | None:
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        return None
+    steps, warmup = (300, 20) if quick else (2000, 100)
+    env = gym.make("Walker2d-v5")
+    r = run_single(env, steps, warmup)
+    env.close()
+    return r
+
+
+# ---------------------------------------------------------------------------------------------------------------
+def _vec(n: int, substep: float | None):
+    kw = {} if substep is None else {"substep": substep}
+    return gym.make_vec(BASE_ID, num_envs=n, vectorization_mode="vector_entry_point", **kw)
+
+
+def run_vec(n: int, substep: float | None, target_s: float, split: bool) -> dict:
+    env = _vec(n, substep)
+    rng = np.random.default_rng(0)
+    pool = rng.uniform(-1.0, 1.0, (8, n, 4))
+    env.reset(seed=0)
+    env.step(pool[0])  # warm-up
+    # calibrate the number of steps so that the measurement takes about target_s
+    k0 = max(2, min(200, 2000 // n))
+    t0 = time.perf_counter()
+    for i in range(k0):
+        env.step(pool[i % 8])
+    per_step = (time.perf_counter() - t0) / k0
+    steps = max(3, round(target_s / per_step))
+    c0, t0 = time.process_time(), time.perf_counter()
+    for i in range(steps):
+        env.step(pool[i % 8])
+    wall = time.perf_counter() - t0
+    cpu = time.process_time() - c0
+    res = {"num_envs": n, "substep_s": substep, "steps": steps, "wall_s": wall, "env_steps_per_s": n * steps / wall,
+           "us_per_env_step": wall / (n * steps) * 1e6, "cpu_over_wall": cpu / wall}  # fmt: skip
+    res["env_steps_per_cpu_s"] = n * steps / cpu if cpu > 0 else None
+    if split:
+        # Per-env-step cost split: env.step and the compiled closed loop alone (engine.loop.advance, on the same
+        # states), timed alternately call by call so that both see the same machine load; medians.
+        eng = env.unwrapped.engine
+        t_step, t_adv = [], []
+        for i in range(max(5, steps)):
+            t0 = time.perf_counter()
+            env.step(pool[i % 8])
+            t1 = time.perf_counter()
+            eng.loop.advance(eng.state, eng.cmd, eng.mods, eng.nsub)
+            t2 = time.perf_counter()
+            t_step.append(t1 - t0)
+            t_adv.append(t2 - t1)
+        step_us = statistics.median(t_step) / n * 1e6
+        phys = statistics.median(t_adv) / n * 1e6
+        res["split_step_us_per_env_step"] = step_us
+        res["physics_us_per_env_step"] = phys
+        res["python_us_per_env_step"] = step_us - phys
+        res["nsub"] = eng.nsub
+        res["physics_us_per_substep"] = phys / eng.nsub
+        # What an autoreset of every row costs (all episodes of a batch end at the same step). Seeds far from the
+        # ones used so far, so that no initial state comes from the engine's cache of equilibrium states.
+        t0 = time.perf_counter()
+        env.reset(seed=10**6)
+        res["reset_all_rows_s"] = time.perf_counter() - t0
+        res["reset_us_per_env_step_amortised"] = res["reset_all_rows_s"] / (n * nms_gym.EPISODE_STEPS) * 1e6
+    env.close()
+    return res
+
+
+def substep_accuracy(seconds: float) -> dict:
+    """Max |hip angle| deviation from a 0.25 ms-substep run under the paper's constant command (one env, seed 0)."""
+    action = spec.to_normalised(NEUTRAL_COMMAND)[None, :]
+    steps = round(seconds / 0.02)
+    hips = {}
+    for sub in (0.00025, 0.001, 0.002, 0.005):
+        env = _vec(1, sub)
+        env.reset(seed=0)
+        h = np.empty(steps)
+        for k in range(steps):
+            _, _, _, _, info = env.step(action)
+            h[k] = info["hip_angle"][0]
+        hips[sub] = h
+        env.close()
+    ref = hips.pop(0.00025)
+    return {"seconds": seconds, "reference_substep_s": 0.00025, "hip_range_rad": float(np.ptp(ref)),
+            "max_hip_dev_rad": {str(s): float(np.abs(h - ref).max()) for s, h in hips.items()}}  # fmt: skip
+
+
+def bench_vec(quick: bool) -> dict:
+    target_s = 0.6 if quick else 3.0
+    out = {"default": [], "substeps": []}
+    for n in (1, 64, 1024):
+        r = run_vec(n, None, target_s, split=n == 1024)
+        out["default"].append(r)
+        print(f"    N={n:5d}, substep 1 ms: {r['env_steps_per_s']:8.0f} env-steps/s ({r['steps']} steps) "
+              f"[target ≥ {TARGET_VEC_PER_CORE:,}/s per core: {verdict(r['env_steps_per_s'] >= TARGET_VEC_PER_CORE)}]",
+              flush=True)  # fmt: skip
+    for sub in SUBSTEPS[1:]:
+        r = run_vec(1024, sub, target_s, split=True)
+        out["substeps"].append(r)
+        print(f"    N= 1024, substep {sub * 1e3:g} ms: {r['env_steps_per_s']:8.0f} env-steps/s ({r['steps']} steps) "
+              f"[target ≥ {TARGET_VEC_PER_CORE:,}/s per core: {verdict(r['env_steps_per_s'] >= TARGET_VEC_PER_CORE)}]",
+              flush=True)  # fmt: skip
+    out["accuracy"] = substep_accuracy(2.0 if quick else 5.0)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------------------
+def report(R: dict) -> str:
+    m = R["machine"]
+    head = (
+        f"Machine: {m['cpu']}, {m['cores']} cores ({m['cores_usable']} usable), Python {m['python']}, numpy "
+        f"{m['numpy']}, numba {m['numba']}, gymnasium {m['gymnasium']}, mujoco {m['mujoco'] or 'not installed'}; "
+        f"load average {m['loadavg_start']} -> {m['loadavg_end']}{'; --quick' if R['quick'] else ''}"
+    )
+    L = [head, ""]
+    L += ["Single env (`gymnasium.make(id)`, random actions, reset when done):", "",
+          "| env id | steps/s | control dt (s) | real time × |", "|---|---|---|---|"]  # fmt: skip
+    for env_id, r in R["single"].items():
+        L.append(f"| `{env_id}` | {r['steps_per_s']:.0f} | {r['dt_s']:g} | {r['rtf']:.1f} |")
+    w = R["walker"]
+    if w is None:
+        L.append("| `Walker2d-v5` | skipped (pip install 'nms_gym[bench]') | | |")
+    else:
+        L.append(f"| `Walker2d-v5` (MuJoCo {m['mujoco']}) | {w['steps_per_s']:.0f} | {w['dt_s']:g} | {w['rtf']:.1f} |")
+    L.append("")
+    if w is not None:
+        ratio = R["single"][BASE_ID]["rtf"] / w["rtf"]
+        L.append(f"HipSwing-v0 / Walker2d-v5 real-time factor (both single env, same run): {ratio:.2f}× "
+                 f"[target ≥ {TARGET_WALKER_RATIO:g}×: {verdict(ratio >= TARGET_WALKER_RATIO)}]")  # fmt: skip
+        big = R["vec"]["default"][-1]
+        L.append(
+            f"(Not like-for-like: batched HipSwing-v0 at N={big['num_envs']} simulates "
+            f"{big['env_steps_per_s'] * 0.02:.0f} env-seconds per second on one core, "
+            f"{big['env_steps_per_s'] * 0.02 / w['rtf']:.1f}× single Walker2d-v5's real-time factor.)"
+        )
+    else:
+        L.append("Walker2d-v5: skipped (pip install 'nms_gym[bench]')")
+    call = 'gymnasium.make_vec("nms_gym/HipSwing-v0", num_envs=N, vectorization_mode="vector_entry_point")'
+    cols = "N | substep | env-steps/s | CPU cores busy | env-steps per CPU-s"
+    cols += " | µs/env-step (split: env.step = closed loop + rest)"
+    L += ["", f"Batched env (`{call}`, one thread):", ""]
+    cols += f" | target ≥ {TARGET_VEC_PER_CORE:,} env-steps/s per core (one thread)"
+    L += [f"| {cols} |", "|---|---|---|---|---|---|---|"]
+    for r in R["vec"]["default"] + R["vec"]["substeps"]:
+        sub = "1 ms (default)" if r["substep_s"] is None else f"{r['substep_s'] * 1e3:g} ms"
+        split = f"{r['us_per_env_step']:.1f}"
+        if "physics_us_per_env_step" in r:  # the split is from its own (alternating, median) timing
+            split += (f" (split: {r['split_step_us_per_env_step']:.1f} = {r['physics_us_per_env_step']:.1f} + "
+                      f"{r['python_us_per_env_step']:.1f})")  # fmt: skip
+        per_core = r["env_steps_per_cpu_s"] or 0.0
+        L.append(f"| {r['num_envs']} | {sub} | {r['env_steps_per_s']:.0f} | {r['cpu_over_wall']:.2f} | "
+                 f"{per_core:.0f} | {split} | {verdict(r['env_steps_per_s'] >= TARGET_VEC_PER_CORE)} |")  # fmt: skip
+    big = R["vec"]["default"][-1]
+    acc = R["vec"]["accuracy"]
+    devs = ", ".join(f"{float(s) * 1e3:g} ms {v:.4f} rad" for s, v in acc["max_hip_dev_rad"].items())
+    n = big["num_envs"]
+    L.append("")
+    L.append(
+        f"Closed loop alone at N={n}, 1 ms: {big['physics_us_per_substep']:.2f} µs per env-substep ({big['nsub']} "
+        f"substeps per control step, 2 model evaluations each). Resetting all {n} rows: "
+        f"{big['reset_all_rows_s'] * 1e3:.0f} ms = {big['reset_us_per_env_step_amortised']:.2f} µs per env-step "
+        f"amortised over a {nms_gym.EPISODE_STEPS}-step episode (not in the table: the runs above end no episode)."
+    )
+    L.append("")
+    L.append(
+        f"Coarser substeps trade accuracy: max |hip angle deviation| from a 0.25 ms-substep run over "
+        f"{acc['seconds']:g} s (paper's constant command, hip range {acc['hip_range_rad']:.2f} rad): {devs}."
+    )
+    return "\n".join(L)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="short runs (CI / development); numbers are noisier")
+    ap.add_argument("--json", metavar="PATH", help="also write the numbers to PATH as JSON")
+    args = ap.parse_args(argv)
+    gym.logger.min_level = 40  # the measurements should not print warnings mid-table
+
+    R: dict = {"quick": args.quick, "machine": machine_info()}
+    mi = R["machine"]
+    print("machine:", mi["cpu"], "| python", mi["python"], "| numpy", mi["numpy"], "| numba", mi["numba"],
+          "| mujoco", mi["mujoco"], "| load", mi["loadavg_start"], flush=True)  # fmt: skip
+    print("[1] single envs ...", flush=True)
+    R["single"] = bench_single_envs(args.quick)
+    print("[3] Walker2d-v5 (right after the single envs, so that both see the same machine) ...", flush=True)
+    R["walker"] = bench_walker(args.quick)
+    if R["walker"] is None:
+        print("    Walker2d-v5: skipped (pip install 'nms_gym[bench]')", flush=True)
+    else:
+        w, h = R["walker"], R["single"][BASE_ID]
+        ratio = h["rtf"] / w["rtf"]
+        print(f"    {w['steps_per_s']:.0f} steps/s, {w['rtf']:.1f}× real time; HipSwing-v0 / Walker2d-v5 real-time "
+              f"factor {ratio:.2f}× [target ≥ {TARGET_WALKER_RATIO:g}×: {verdict(ratio >= TARGET_WALKER_RATIO)}]",
+              flush=True)  # fmt: skip
+    print("[2] batched env ...", flush=True)
+    R["vec"] = bench_vec(args.quick)
+    R["machine"]["loadavg_end"] = _loadavg()
+    print()
+    print(report(R))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(R, f, indent=2)
+        print(f"\nwrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
