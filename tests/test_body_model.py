@@ -143,6 +143,18 @@ def test_equilibrium_initial_state_is_isometric():
             assert np.abs(xdot[layout.ACT]).max() == 0.0
 
 
+def test_equilibrium_batched_equals_single(rng):
+    model = Gait2de(fixed_trunk=(0.0, 1.0, 0.0))
+    q = np.zeros((3, 9))
+    q[:, 3:] = rng.uniform(-0.5, 0.5, (3, 6))
+    a = rng.uniform(0, 0.5, (3, 16))
+    batched = model.equilibrium_lce(q, a)
+    for i in range(3):
+        np.testing.assert_array_equal(batched[i], model.equilibrium_lce(q[i], a[i]))
+    with pytest.raises(ValueError, match="q: expected shape"):
+        model.equilibrium_lce(np.zeros(8))
+
+
 def test_batched_any_leading_shape_equals_single(rng):
     model = Gait2de(fixed_trunk=(0.0, 1.0, 0.0))
     x = _random_state(rng, 24).reshape(2, 3, 4, 50)

@@ -12,7 +12,8 @@ the step (``u(t_n)`` in stage 1, ``u(t_n + h)`` in stage 2).
 
 Accuracy on the trunk-fixed hip swing (see ``benchmarks/bench_body.py`` and ``tests/test_body_integrate.py``):
 the default step ``DEFAULT_DT`` keeps every joint angle within 0.01 rad of a 10× finer reference over 3 s.
-``method="rk4"`` (classical Runge–Kutta) is available for comparison and needs ``dt <= 0.5e-3``.
+``method="rk4"`` (classical Runge–Kutta) is available for comparison; on the same swing it needs ``dt = 0.25e-3``
+to stay within 0.01 rad (0.4 ms: 0.05 rad, 0.5 ms: 0.40 rad, 1 ms diverges), so that is its default step.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from . import layout
 from .model import Gait2de
 
 DEFAULT_DT = 1e-3  # s, ROS2 step (0.0046 rad max joint-angle error on the 3 s hip swing; 2 ms gives 0.019)
+RK4_DT = 0.25e-3  # s, the RK4 step that keeps the swing within 0.01 rad
 METHODS = {"ros2": K.METHOD_ROS2, "rk4": K.METHOD_RK4}
 _CHUNK_STEPS = 4096
 
@@ -59,7 +61,7 @@ def simulate(
         excitation: callable of time (s) returning the 16 excitations.
         t_end: duration (s); must be a multiple of ``sample_dt``.
         sample_dt: output sampling interval (s).
-        dt: integrator step (s); default ``DEFAULT_DT`` for ROS2, 0.5 ms for RK4. It is reduced so that it
+        dt: integrator step (s); default ``DEFAULT_DT`` for ROS2, ``RK4_DT`` for RK4. It is reduced so that it
             divides ``sample_dt`` exactly.
         method: ``"ros2"`` (default, stiff-aware) or ``"rk4"``.
         loads: optional callable of time returning the 9 external loads M.
@@ -88,7 +90,7 @@ def simulate(
     if abs(nsamp * sample_dt - t_end) > 1e-9 * max(1.0, t_end):
         raise ValueError(f"t_end: must be a multiple of sample_dt={sample_dt}, got {t_end}")
     if dt is None:
-        dt = DEFAULT_DT if method == "ros2" else 0.5e-3
+        dt = DEFAULT_DT if method == "ros2" else RK4_DT
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt: expected a positive finite step in seconds, got {dt!r}")
     nsub = max(1, int(np.ceil(sample_dt / dt - 1e-9)))

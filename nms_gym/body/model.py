@@ -132,26 +132,30 @@ class Gait2de:
 
     # ------------------------------------------------------------------------------------------------------------
     def equilibrium_lce(self, q: np.ndarray, a: np.ndarray | float = 0.0) -> np.ndarray:
-        """Normalised CE lengths (16) at which every muscle is isometric (dLce/dt = 0) at posture q and activation a.
+        """Normalised CE lengths (..., 16) at which every muscle is isometric (dLce/dt = 0) at posture q (..., 9)
+        and activation a (scalar, (16,) or (..., 16)).
 
-        Solves F_SEE(Lce) = a F_iso(Lce) + F_PEE(Lce) per muscle by bisection on [0.1, 3] Lceopt.
+        Solves F_SEE(Lce) = a F_iso(Lce) + F_PEE(Lce) per muscle by bisection on [0.1, 3] Lceopt (70 halvings,
+        batched over the leading axes).
         """
         q = np.asarray(q, dtype=np.float64)
-        _check_shape("q", q, (layout.NDOF,))
-        a = np.broadcast_to(np.asarray(a, dtype=np.float64), (layout.NMUS,))
+        if q.shape[-1:] != (layout.NDOF,):
+            raise ValueError(f"q: expected shape (..., {layout.NDOF}), got {q.shape}")
+        lead = q.shape[:-1]
+        a = np.broadcast_to(np.asarray(a, dtype=np.float64), (*lead, layout.NMUS))
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(a))):
             raise ValueError("equilibrium_lce: q and a must be finite")
-        x = np.zeros(layout.NSTATES)
-        x[layout.Q] = q
-        x[layout.ACT] = a
-        u = np.asarray(a, dtype=np.float64).copy()
-        lo = np.full(layout.NMUS, 0.1)
-        hi = np.full(layout.NMUS, 3.0)
+        x = np.zeros((*lead, layout.NSTATES))
+        x[..., layout.Q] = q
+        x[..., layout.ACT] = a
+        u = np.ascontiguousarray(a)
+        lo = np.full((*lead, layout.NMUS), 0.1)
+        hi = np.full((*lead, layout.NMUS), 3.0)
         # dLce/dt decreases through zero as Lce grows (tendon slackens, PEE stretches)
         for _ in range(70):
             mid = 0.5 * (lo + hi)
-            x[layout.LCE] = mid
-            v = self.dynamics(x, u).xdot[layout.LCE]
+            x[..., layout.LCE] = mid
+            v = self.dynamics(x, u).xdot[..., layout.LCE]
             lo = np.where(v > 0.0, mid, lo)
             hi = np.where(v > 0.0, hi, mid)
         return 0.5 * (lo + hi)
@@ -159,19 +163,16 @@ class Gait2de:
     def initial_state(
         self, q: np.ndarray | None = None, qdot: np.ndarray | None = None, a: np.ndarray | float = 0.0
     ) -> np.ndarray:
-        """A 50-state with muscles in isometric equilibrium at posture ``q`` (default: standing with all angles 0,
-        knees at the -5 deg limit... see below) and activation ``a``.
+        """A 50-state with the muscles isometric (dLce/dt = 0) at posture ``q`` and activation ``a``.
 
-        Default ``q``: for a held trunk, the held trunk coordinates with legs hanging (hip 0, knee -0.1 rad,
-        ankle 0); for a free body, standing with hip height 0.9538 m (heel and toe on the ground) and the same
-        joint angles. ``qdot`` defaults to zeros (trunk speeds are always zero for a held trunk).
+        Default ``q``: legs hanging with hip 0, knee -0.1 rad (just inside its -5 deg limit), ankle 0; the trunk at
+        the held coordinates for a held trunk, else upright with the hip at 0.9538 m. ``qdot`` defaults to zeros
+        (trunk speeds are always zero for a held trunk).
         """
         if q is None:
             q = np.array([0.0, 0.9538, 0.0, 0.0, -0.1, 0.0, 0.0, -0.1, 0.0])
             if self.fixed_trunk is not None:
                 q[:3] = self.fixed_trunk
-            else:
-                q[1] = 0.441 * np.cos(0.0) + 0.4428 * np.cos(0.1) + 0.07
         q = np.asarray(q, dtype=np.float64).copy()
         _check_shape("q", q, (layout.NDOF,))
         if self.fixed_trunk is not None:

@@ -96,32 +96,24 @@ class HipSwingEngine:
         self.failed = np.zeros(n, dtype=bool)
         for imp in self.impairments:  # allocate their per-env state; every row is re-drawn at its reset
             imp.reset(np.random.default_rng(0), n)
-        self._x0_cache: dict[tuple[float, ...], np.ndarray] = {}
 
     # ------------------------------------------------------------------------------------------------------------
-    def _initial_body(self, q_joints: np.ndarray) -> np.ndarray:
-        key = tuple(np.round(q_joints, 12))
-        if key not in self._x0_cache:
-            q = np.zeros(layout.NDOF)
-            q[:3] = self.loop.config.fixed_trunk
-            q[3:] = q_joints
-            self._x0_cache[key] = self.loop.body.initial_state(q)
-        return self._x0_cache[key]
-
     def reset_rows(self, rows: np.ndarray, rngs: list[np.random.Generator]) -> None:
         """Start new episodes in ``rows``, drawing all their randomness from ``rngs`` (one per row)."""
         rows = np.asarray(rows, dtype=np.int64)
         mask = np.zeros(self.n, dtype=bool)
         mask[rows] = True
         self.loop.reset_rows(self.state, mask)
-        base = np.asarray(self.loop.config.initial_joint_angles)
-        for i, rng in zip(rows, rngs, strict=True):
-            noise = rng.uniform(-self.cfg.initial_noise, self.cfg.initial_noise, 2)
-            q = base.copy()
-            q[0] += noise[0]  # hip
-            q[1] += noise[1]  # knee
-            self.state.y[i, : layout.NSTATES] = self._initial_body(q)
-            self.state.hist[i] = self.state.y[i, self.loop.jdof][:, None]
+        q = np.zeros((len(rows), layout.NDOF))
+        q[:, :3] = self.loop.config.fixed_trunk
+        q[:, 3:] = self.loop.config.initial_joint_angles
+        for k, rng in enumerate(rngs):
+            q[k, self.joints[:2]] += rng.uniform(-self.cfg.initial_noise, self.cfg.initial_noise, 2)  # hip, knee
+        x = np.zeros((len(rows), layout.NSTATES))
+        x[:, layout.Q] = q
+        x[:, layout.LCE] = self.loop.body.equilibrium_lce(q)  # muscles isometric at rest (a = 0)
+        self.state.y[rows, : layout.NSTATES] = x
+        self.state.hist[rows] = self.state.y[rows][:, self.loop.jdof][:, :, None]
         self.agent_command[rows] = NEUTRAL_COMMAND
         self.command[rows] = NEUTRAL_COMMAND
         self.prev_action[rows] = spec.to_normalised(NEUTRAL_COMMAND)
