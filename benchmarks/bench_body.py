@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -33,74 +32,25 @@ import time
 import timeit
 from pathlib import Path
 
-import numba
 import numpy as np
 
 # Benchmark the checkout this file is in, whatever is installed (an editable install made before
 # nms_gym/__init__.py existed resolves `nms_gym` as a namespace package without the registrations).
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from nms_gym.body import Gait2de, SimulationDiverged, layout, simulate
+from _common import loadavg, machine_info, verdict
+
+from nms_gym.body import Gait2de, SimulationDiverged, simulate
+from nms_gym.body.excitations import alternating_hip_swing as alternating_swing
 from nms_gym.body.integrate import DEFAULT_DT
 
 HELD = (0.0, 1.0, 0.0)  # trunk x (m), y (m), angle (rad), as in tests/test_body_integrate.py
 SWING_S = 3.0
 TOL_RAD = 0.01
 ORIGINAL_US = 7.0  # compiled original gait2de (C/MEX) per state on the 2-core development machine [issue]
-I_ILIO = layout.muscle_index("R_Iliopsoas")
-I_GLUT = layout.muscle_index("R_Glutei")
-
-
-def alternating_swing(t: float) -> np.ndarray:
-    """Iliopsoas on for half a 1 s cycle, Glutei for the other half (half-wave rectified 1 Hz sine).
-
-    The same excitation as ``tests/test_body_integrate.py::alternating_swing``.
-    """
-    u = np.zeros(16)
-    s = np.sin(2 * np.pi * t)
-    u[I_ILIO] = max(0.0, s)
-    u[I_GLUT] = max(0.0, -s)
-    return u
 
 
 # ---------------------------------------------------------------------------------------------------------------
-def machine_info() -> dict:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        usable = os.cpu_count()
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "cores_usable": usable,
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "numba": numba.__version__,
-        "platform": platform.platform(),
-        "loadavg_start": _loadavg(),
-    }
-
-
-def _loadavg() -> list[float] | None:
-    try:
-        return [round(v, 2) for v in os.getloadavg()]
-    except OSError:
-        return None
-
-
-def verdict(ok: bool) -> str:
-    return "PASS" if ok else "MISS"
-
-
 def us_per_call(stmt: str, env: dict, number: int, repeats: int, per: int = 1) -> float:
     """Median over ``repeats`` of the time per call (us), ``number`` calls each, after a warm-up; ``/ per``."""
     timer = timeit.Timer(stmt, globals=env)
@@ -384,7 +334,7 @@ def main(argv: list[str] | None = None) -> int:
 
     print("[5] first call in a fresh process ...", flush=True)
     R["first_call"] = bench_first_call(args.quick, cold=not args.no_cold)
-    R["machine"]["loadavg_end"] = _loadavg()
+    R["machine"]["loadavg_end"] = loadavg()
 
     print()
     text = report(R)

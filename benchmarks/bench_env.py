@@ -25,20 +25,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import statistics
 import sys
 import time
 from pathlib import Path
 
 import gymnasium as gym
-import numba
 import numpy as np
 
 # Benchmark the checkout this file is in, whatever is installed (an editable install made before
 # nms_gym/__init__.py existed resolves `nms_gym` as a namespace package without the registrations).
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from _common import loadavg, machine_info, verdict
 
 import nms_gym
 from nms_gym.envs import spec
@@ -48,52 +47,6 @@ BASE_ID = "nms_gym/HipSwing-v0"
 TARGET_VEC_PER_CORE = 50_000  # env-steps/s per core [issue]
 TARGET_WALKER_RATIO = 3.0  # HipSwing-v0 RTF / Walker2d-v5 RTF [issue]
 SUBSTEPS = (None, 0.002, 0.005)  # None = the loop file's default (1 ms)
-
-
-def machine_info() -> dict:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        usable = os.cpu_count()
-    try:
-        import mujoco
-
-        mj = mujoco.__version__
-    except ImportError:
-        mj = None
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "cores_usable": usable,
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "numba": numba.__version__,
-        "gymnasium": gym.__version__,
-        "mujoco": mj,
-        "nms_gym": getattr(nms_gym, "__version__", None),
-        "platform": platform.platform(),
-        "loadavg_start": _loadavg(),
-    }
-
-
-def _loadavg() -> list[float] | None:
-    try:
-        return [round(v, 2) for v in os.getloadavg()]
-    except OSError:
-        return None
-
-
-def verdict(ok: bool) -> str:
-    return "PASS" if ok else "MISS"
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -306,6 +259,14 @@ def report(R: dict) -> str:
     return "\n".join(L)
 
 
+def _mujoco_version() -> str | None:
+    try:
+        import mujoco
+    except ImportError:
+        return None
+    return mujoco.__version__
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="short runs (CI / development); numbers are noisier")
@@ -313,7 +274,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     gym.logger.min_level = 40  # the measurements should not print warnings mid-table
 
-    R: dict = {"quick": args.quick, "machine": machine_info()}
+    R: dict = {
+        "quick": args.quick,
+        "machine": machine_info(gymnasium=gym.__version__, mujoco=_mujoco_version(), nms_gym=nms_gym.__version__),
+    }
     mi = R["machine"]
     print("machine:", mi["cpu"], "| python", mi["python"], "| numpy", mi["numpy"], "| numba", mi["numba"],
           "| mujoco", mi["mujoco"], "| load", mi["loadavg_start"], flush=True)  # fmt: skip
@@ -331,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
               flush=True)  # fmt: skip
     print("[2] batched env ...", flush=True)
     R["vec"] = bench_vec(args.quick)
-    R["machine"]["loadavg_end"] = _loadavg()
+    R["machine"]["loadavg_end"] = loadavg()
     print()
     print(report(R))
     if args.json:

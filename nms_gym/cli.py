@@ -63,15 +63,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def body_demo(out: Path) -> dict[str, float]:
     """Trunk-fixed leg swing under a prescribed alternating Iliopsoas/Glutei excitation (body only)."""
     from .body import Gait2de, layout, simulate
+    from .body.excitations import alternating_hip_swing as excitation
 
     model = Gait2de(fixed_trunk=(0.0, 1.0, 0.0))
     il, gl = layout.muscle_index("R_Iliopsoas"), layout.muscle_index("R_Glutei")
-
-    def excitation(t: float) -> np.ndarray:
-        u = np.zeros(layout.NMUS)
-        s = np.sin(2 * np.pi * t)
-        u[il], u[gl] = max(0.0, s), max(0.0, -s)
-        return u
 
     t0 = time.perf_counter()
     t, X = simulate(model, model.initial_state(), excitation, 5.0, sample_dt=0.005)

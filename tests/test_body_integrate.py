@@ -5,19 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nms_gym.body import Gait2de, SimulationDiverged, layout, simulate
+from nms_gym.body import Gait2de, SimulationDiverged, simulate
+from nms_gym.body.excitations import alternating_hip_swing as alternating_swing
 from nms_gym.body.integrate import DEFAULT_DT
 
 HELD = (0.0, 1.0, 0.0)
-
-
-def alternating_swing(t: float) -> np.ndarray:
-    """Iliopsoas on for half a 1 s cycle, Glutei for the other half (half-wave rectified sine)."""
-    u = np.zeros(16)
-    s = np.sin(2 * np.pi * t)
-    u[layout.muscle_index("R_Iliopsoas")] = max(0.0, s)
-    u[layout.muscle_index("R_Glutei")] = max(0.0, -s)
-    return u
 
 
 @pytest.fixture(scope="module")

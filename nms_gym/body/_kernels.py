@@ -180,7 +180,8 @@ def _muscle(lce, a, lm, fmax, lceopt, peeslack, seeslack, ksee, P, ek, want_jd):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _finite(v):
+def finite(v):
+    """True if every entry of the 1-D array ``v`` is finite."""
     for i in range(v.shape[0]):
         if not math.isfinite(v[i]):
             return False
@@ -212,7 +213,7 @@ def dyn_one(x, u, M, has_M, P, out, jd, want_jd):
 @nb.njit(cache=True, error_model="numpy")
 def dyn_core(x, u, M, has_M, P, out, jd, want_jd, ws):
     """:func:`dyn_one` with a caller-provided workspace ``ws`` (NWORK floats): no allocation."""
-    if not (_finite(x) and _finite(u) and (not has_M or _finite(M))):
+    if not (finite(x) and finite(u) and (not has_M or finite(M))):
         return 1
     fixed = P[S_FIXED] != 0.0
     q = ws[W_Q : W_Q + 9]
@@ -531,7 +532,7 @@ def simulate_body(x, UT, MT, has_M, P, h, nsteps, nsub, method, XS, s0):
             st = _rk4_body_step(
                 x, UT[2 * n], UT[2 * n + 1], UT[2 * n + 2], MT[2 * n if has_M else 0], has_M, P, h, out, jd, a, b, ws
             )
-        if st != 0 or not _finite(x):
+        if st != 0 or not finite(x):
             for i in range(50):
                 x[i] = xprev[i]
             return n

@@ -13,7 +13,7 @@ import math
 import numba as nb
 import numpy as np
 
-from ..body._kernels import NOUT, NWORK, O_FORCE, dyn_core, ros2_solve_body
+from ..body._kernels import NOUT, NWORK, O_FORCE, dyn_core, finite, ros2_solve_body
 from ..neural.cpg import cpg_derivative, cpg_layers, injected_currents, mlr_at, sensory
 
 NB = 50  # body states
@@ -22,37 +22,18 @@ NLAY = 6  # recorded layer outputs per CPG: PF_F, PF_E, MN_F, MN_E, SN_F, SN_E
 
 
 @nb.njit(cache=True, error_model="numpy")
-def loop_deriv(
-    y,
-    t,
-    cmd,
-    PB,
-    PC,
-    jdof,
-    wmap,
-    gain,
-    tonic,
-    tamp,
-    tfreq,
-    tphase,
-    phi_hold,
-    use_hold,
-    dy,
-    u,
-    lay,
-    out,
-    jd,
-    want_jd,
-    ws,
-    m4,
-    o4,
-    s2,
-):
-    """Derivative of the combined state ``y`` at time ``t``; also fills ``u`` (16 excitations) and ``lay``.
+def loop_deriv(y, t, e, sysm, mods, phi_hold, use_hold, dy, jd, want_jd, wk):
+    """Derivative ``dy`` of env ``e``'s combined state ``y`` at time ``t``; also fills its excitations and layers.
 
+    ``sysm = (CMD, PB, PC, jdof, wmap)`` (commands, body and CPG parameters, coupling), ``mods = (GAIN, TONIC,
+    TAMP, TFREQ, TPHASE)`` (the modifier rows), ``wk = (U, LAY, out, ws, m4, o4, s2)`` (outputs and scratch).
     ``phi_hold`` holds the (delayed) joint angle per CPG when ``use_hold``; otherwise the sensory neurons read
     the joint angle in ``y``. Returns the body kernel status (0 = ok).
     """
+    CMD, PB, PC, jdof, wmap = sysm
+    gain, tonic, tamp, tfreq, tphase = mods[0][e], mods[1][e], mods[2][e], mods[3][e], mods[4][e]
+    U, LAY, out, ws, m4, o4, s2 = wk
+    cmd, u, lay = CMD[e], U[e], LAY[e]
     ncpg = jdof.shape[0]
     for i in range(16):
         u[i] = 0.0
@@ -95,14 +76,6 @@ def loop_deriv(
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _finite(v):
-    for i in range(v.shape[0]):
-        if not math.isfinite(v[i]):
-            return False
-    return True
-
-
-@nb.njit(cache=True, error_model="numpy")
 def loop_run(
     Y, T, h, nsub, CMD, PB, PC, jdof, wmap, GAIN, TONIC, TAMP, TFREQ, TPHASE, DELAY, HIST, HPOS, U, LAY, FORCE, STATUS
 ):
@@ -130,6 +103,9 @@ def loop_run(
     o4 = np.empty(4)
     s2 = np.empty(2)
     hold = np.empty(ncpg)
+    sysm = (CMD, PB, PC, jdof, wmap)
+    mods = (GAIN, TONIC, TAMP, TFREQ, TPHASE)
+    wk = (U, LAY, out, ws, m4, o4, s2)
     for e in range(n):
         y = Y[e]
         STATUS[e] = 0
@@ -143,64 +119,14 @@ def loop_run(
             HPOS[e] = (HPOS[e] + 1) % hl
             for i in range(ny):
                 yprev[i] = y[i]
-            st = loop_deriv(
-                y,
-                t,
-                CMD[e],
-                PB,
-                PC,
-                jdof,
-                wmap,
-                GAIN[e],
-                TONIC[e],
-                TAMP[e],
-                TFREQ[e],
-                TPHASE[e],
-                hold,
-                use_hold,
-                f,
-                U[e],
-                LAY[e],
-                out,
-                jd,
-                True,
-                ws,
-                m4,
-                o4,
-                s2,
-            )
+            st = loop_deriv(y, t, e, sysm, mods, hold, use_hold, f, jd, True, wk)
             if st == 0:
                 ros2_solve_body(f, k1, jd, PB, h)
                 for i in range(NB, ny):
                     k1[i] = f[i]
                 for i in range(ny):
                     y2[i] = y[i] + h * k1[i]
-                st = loop_deriv(
-                    y2,
-                    t + h,
-                    CMD[e],
-                    PB,
-                    PC,
-                    jdof,
-                    wmap,
-                    GAIN[e],
-                    TONIC[e],
-                    TAMP[e],
-                    TFREQ[e],
-                    TPHASE[e],
-                    hold,
-                    use_hold,
-                    f,
-                    U[e],
-                    LAY[e],
-                    out,
-                    jd[32:],
-                    False,
-                    ws,
-                    m4,
-                    o4,
-                    s2,
-                )
+                st = loop_deriv(y2, t + h, e, sysm, mods, hold, use_hold, f, jd[32:], False, wk)
             if st == 0:
                 for i in range(ny):
                     r[i] = f[i] - 2.0 * k1[i]
@@ -210,38 +136,13 @@ def loop_run(
                 for i in range(ny):
                     y[i] += h * (1.5 * k1[i] + 0.5 * y2[i])
                 T[e] = t + h
-            if st != 0 or not _finite(y):
+            if st != 0 or not finite(y):
                 for i in range(ny):
                     y[i] = yprev[i]
                 T[e] = t
                 STATUS[e] = 1 + s
                 break
         # outputs at the final state (one more evaluation; its derivative is discarded)
-        loop_deriv(
-            y,
-            T[e],
-            CMD[e],
-            PB,
-            PC,
-            jdof,
-            wmap,
-            GAIN[e],
-            TONIC[e],
-            TAMP[e],
-            TFREQ[e],
-            TPHASE[e],
-            hold,
-            use_hold,
-            f,
-            U[e],
-            LAY[e],
-            out,
-            jd,
-            False,
-            ws,
-            m4,
-            o4,
-            s2,
-        )
+        loop_deriv(y, T[e], e, sysm, mods, hold, use_hold, f, jd, False, wk)
         for i in range(16):
             FORCE[e, i] = out[O_FORCE + i]
