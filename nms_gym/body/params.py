@@ -164,16 +164,6 @@ class Muscle:
 
 
 @dataclass(frozen=True)
-class _FileSchema:
-    gravity: float
-    segments: Segments
-    contact: Contact
-    joints: Joints
-    muscle: MuscleShared
-    muscles: tuple[Muscle, ...]
-
-
-@dataclass(frozen=True)
 class Gait2deParams:
     """All gait2de parameters. ``muscles`` holds 16 entries in ``layout.MUSCLE_NAMES`` order (R then L)."""
 
@@ -196,14 +186,16 @@ class Gait2deParams:
         """Load a parameter file with the layout of the packaged ``gait2de.toml`` (8 right-side muscles)."""
         raw = read_toml(path)
         where = Path(path).name
-        schema = from_mapping(_FileSchema, raw, where=where)
-        got = tuple(m.name for m in schema.muscles)
+        side = raw.get("muscles")
+        if not isinstance(side, list):
+            raise ConfigError(f"{where}: missing array of tables [[muscles]]")
+        got = tuple(m.get("name") if isinstance(m, dict) else None for m in side)
         if got != layout.MUSCLES_PER_SIDE:
-            raise ConfigError(
-                f"{where}: [[muscles]] must list {list(layout.MUSCLES_PER_SIDE)} in order, got {list(got)}"
-            )
-        muscles = tuple(dataclasses.replace(m, name=f"{side}_{m.name}") for side in ("R", "L") for m in schema.muscles)
-        return cls(schema.gravity, schema.segments, schema.contact, schema.joints, schema.muscle, muscles)
+            want = list(layout.MUSCLES_PER_SIDE)
+            raise ConfigError(f"{where}: [[muscles]] must list {want} in order, got {list(got)}")
+        # the file lists the right side; the left side is identical (moment arms act on the left joints)
+        raw = {**raw, "muscles": [{**m, "name": f"{s}_{m['name']}"} for s in ("R", "L") for m in side]}
+        return from_mapping(cls, raw, where=where)
 
     @classmethod
     def default(cls) -> Gait2deParams:
