@@ -125,10 +125,10 @@ class HipSwingEngine:
             for i, rng in zip(rows, rngs, strict=True):
                 imp.reset(rng, self.n, mask=np.eye(1, self.n, i, dtype=bool)[0])
         self.trace[rows, 0] = hip[rows]
-        # outputs (excitations, layers, forces) at the initial state: a zero-substep advance
-        self.mods.reset()
+        # outputs (excitations, layers, forces) of the reset rows at their initial state, before any impairment acts
+        self.mods.reset(mask)
         self.loop.write_commands(self.cmd, self.command)
-        self.loop.advance(self.state, self.cmd, self.mods, 0)
+        self.loop.refresh_outputs(self.state, rows, self.cmd, self.mods)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Advance all rows one control step. Returns (reward terms dict, total reward, terminated, info arrays)."""

@@ -14,6 +14,7 @@ from . import _kernels as K
 from .config import LoopConfig
 from .modifiers import LoopModifiers
 
+_STATE_FIELDS = ("y", "t", "hist", "hpos", "u", "layers", "forces", "status")
 HIST_LEN = 256  # substeps of joint-angle history kept for the sensory delay line (0.256 s at 1 ms)
 
 
@@ -68,6 +69,7 @@ class ClosedLoop:
             pc.append([pf.pack(), pe.pack()])
         self.pc = np.array(pc)
         self.flexor_muscles = tuple(int(i) for i in np.flatnonzero(self.wmap[:, 0].sum(0)))
+        self._fresh: LoopState | None = None  # the initial state of one loop, computed on first reset
         self.extensor_muscles = tuple(int(i) for i in np.flatnonzero(self.wmap[:, 1].sum(0)))
 
     # ------------------------------------------------------------------------------------------------------------
@@ -96,9 +98,21 @@ class ClosedLoop:
 
     def reset_rows(self, state: LoopState, mask: np.ndarray) -> None:
         """Reset the selected rows of ``state`` to the initial state."""
-        fresh = self.initial_state(1)
-        for name in ("y", "t", "hist", "hpos", "u", "layers", "forces", "status"):
-            getattr(state, name)[mask] = getattr(fresh, name)[0]
+        if self._fresh is None:
+            self._fresh = self.initial_state(1)
+        for name in _STATE_FIELDS:
+            getattr(state, name)[mask] = getattr(self._fresh, name)[0]
+
+    def refresh_outputs(self, state: LoopState, rows: np.ndarray, packed_commands: np.ndarray,
+                        mods: LoopModifiers) -> None:  # fmt: skip
+        """Recompute excitations, layer outputs and forces of ``rows`` at their current state (no time advance)."""
+        sub = LoopState(**{name: getattr(state, name)[rows] for name in _STATE_FIELDS})
+        sub_mods = LoopModifiers(len(rows))
+        for name in ("mn_gain", "u_tonic", "tremor_amp", "tremor_freq", "tremor_phase", "sensor_delay"):
+            setattr(sub_mods, name, np.ascontiguousarray(getattr(mods, name)[rows]))
+        self.advance(sub, np.ascontiguousarray(packed_commands[rows]), sub_mods, 0)
+        for name in ("u", "layers", "forces", "status"):
+            getattr(state, name)[rows] = getattr(sub, name)
 
     def command_buffer(self, n: int, length: int = C_HEADER) -> np.ndarray:
         """A packed-command array (n, n_cpg, length) with neutral constant commands (σs from each CPG)."""
