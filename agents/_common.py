@@ -40,6 +40,7 @@ EVAL_SEED = 10_000  # evaluation episodes use seeds EVAL_SEED + i, never seen in
 class PolicyConfig:
     net_arch: tuple[int, ...] = (64, 64)  # hidden layer sizes (actor and critic alike)
     activation: Literal["tanh", "relu", "elu"] = "tanh"
+    log_std_init: float | None = None  # initial log std of the Gaussian policy (None = the algorithm's default)
 
 
 @dataclass(frozen=True)
@@ -148,7 +149,10 @@ def policy_kwargs(cfg: TrainConfig) -> dict[str, Any]:
     import torch.nn as nn
 
     act = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}[cfg.policy.activation]
-    return {"net_arch": list(cfg.policy.net_arch), "activation_fn": act}
+    kw = {"net_arch": list(cfg.policy.net_arch), "activation_fn": act}
+    if cfg.policy.log_std_init is not None:
+        kw["log_std_init"] = cfg.policy.log_std_init
+    return kw
 
 
 def build_model(cfg: TrainConfig, env, tensorboard_log: str | None = None):
