@@ -32,7 +32,6 @@ sys.path.insert(0, str(ROOT))
 
 from nms_gym._config import ConfigError, from_mapping, read_toml, to_dict  # noqa: E402
 
-ACTIVATIONS = ("tanh", "relu", "elu")
 EVAL_SEED = 10_000  # evaluation episodes use seeds EVAL_SEED + i, never seen in training (training seeds are small)
 
 

@@ -147,7 +147,7 @@ def run_vec(n: int, substep: float | None, target_s: float, split: bool) -> dict
         res["nsub"] = eng.nsub
         res["physics_us_per_substep"] = phys / eng.nsub
         # What an autoreset of every row costs (all episodes of a batch end at the same step). Seeds far from the
-        # ones used so far, so that no initial state comes from the engine's cache of equilibrium states.
+        # ones used so far (fresh random initial states).
         t0 = time.perf_counter()
         env.reset(seed=10**6)
         res["reset_all_rows_s"] = time.perf_counter() - t0

@@ -77,6 +77,8 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{where}: expected a finite number, got {value!r}")
         return float(value)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -136,18 +138,6 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from exc
 
 
-def load_toml(cls: type[T], path: str | Path, *, table: str | None = None) -> T:
-    """Load ``path`` (or one of its top-level tables) into the dataclass ``cls``."""
-    data = read_toml(path)
-    where = Path(path).name
-    if table is not None:
-        if table not in data:
-            raise ConfigError(f"{where}: missing table [{table}]")
-        data = data[table]
-        where = f"{where}[{table}]"
-    return from_mapping(cls, data, where=where)
-
-
 def override(obj: T, updates: Mapping[str, Any], *, where: str | None = None) -> T:
     """Return a copy of the dataclass ``obj`` with dotted-key ``updates`` applied and re-validated.
 
@@ -177,9 +167,3 @@ def to_dict(obj: Any) -> Any:
     if isinstance(obj, dict):
         return {k: to_dict(v) for k, v in obj.items()}
     return obj
-
-
-def require_finite(where: str, value: float) -> None:
-    """Raise ``ConfigError`` if ``value`` is not a finite number."""
-    if not math.isfinite(value):
-        raise ConfigError(f"{where}: must be finite, got {value!r}")

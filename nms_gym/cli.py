@@ -81,10 +81,9 @@ def body_demo(out: Path) -> dict[str, float]:
         "knee_max_rad": float(X[:, 4].max()),
     }
     try:
-        from .figures import _plt
+        from .figures import new_figure
 
-        plt = _plt()
-        fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+        fig, axs = new_figure(2, 1, figsize=(7, 5), sharex=True)
         U = np.array([excitation(tt) for tt in t])
         axs[0].plot(t, U[:, il], color="tab:red", label="Iliopsoas")
         axs[0].plot(t, U[:, gl], color="tab:blue", label="Glutei")
@@ -99,7 +98,6 @@ def body_demo(out: Path) -> dict[str, float]:
         fig.tight_layout()
         out.mkdir(parents=True, exist_ok=True)
         fig.savefig(out / "body_demo.png", dpi=110)
-        plt.close(fig)
     except ImportError:  # pragma: no cover
         pass
     return summary

@@ -22,14 +22,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from .envs.core import NEUTRAL_COMMAND
+from .envs.core import METRICS_WARMUP_S, NEUTRAL_COMMAND
 from .envs.spec import to_normalised
 
 Policy = Callable[[np.ndarray], np.ndarray]
-WARMUP_S = 3.0
 
 
-def constant_policy(n_actions: int = 4) -> Policy:
+def constant_policy() -> Policy:
     """The paper's fixed MLR command, every step."""
     action = to_normalised(NEUTRAL_COMMAND).astype(np.float32)
 
@@ -55,7 +54,7 @@ def evaluate_policy(
     episodes: int = 8,
     seed: int = 10_000,
     env_kwargs: dict[str, Any] | None = None,
-    warmup_s: float = WARMUP_S,
+    warmup_s: float = METRICS_WARMUP_S,
 ) -> dict[str, Any]:
     """Run ``episodes`` full episodes (seeds ``seed + i``); returns ``{"episodes": [...], "mean": ..., "sd": ...}``."""
     if episodes < 1:

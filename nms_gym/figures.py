@@ -16,15 +16,15 @@ F_COLOR = "tab:red"  # flexor half-centre / Iliopsoas
 E_COLOR = "tab:blue"  # extensor half-centre / Glutei
 
 
-def _plt():
+def new_figure(nrows: int = 1, ncols: int = 1, **kwargs):
+    """A matplotlib figure and its axes, drawn off-screen without touching the global (pyplot) backend."""
     try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        from matplotlib.figure import Figure
     except ImportError as exc:  # pragma: no cover
         raise ImportError("figures need matplotlib: pip install 'nms_gym[plot]'") from exc
-    return plt
+    figsize = kwargs.pop("figsize", None)
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(nrows, ncols, **kwargs)
 
 
 def _fe(ax, t, f, e, ylabel, f_label="F", e_label="E"):
@@ -37,7 +37,6 @@ def _fe(ax, t, f, e, ylabel, f_label="F", e_label="E"):
 
 def hip_swing_figures(result: HipSwingResult, out: Path) -> list[Path]:
     """Write fig5.png … fig9.png into ``out``."""
-    plt = _plt()
     exp, tr, rg = result.experiment, result.trace, result.rg_open_loop
     t = tr.t
     ts = exp.step_time
@@ -51,18 +50,18 @@ def hip_swing_figures(result: HipSwingResult, out: Path) -> list[Path]:
     pa = result.metrics["period_after_s"] if np.isfinite(result.metrics["period_after_s"]) else 1.0
 
     # Fig. 5: RG half-centres with no input
-    fig, ax = plt.subplots(figsize=(7, 3))
+    fig, ax = new_figure(figsize=(7, 3))
     w = rg.t <= min(rg.t[-1], 8.0)
     _fe(ax, rg.t[w], rg.V_F[w], rg.V_E[w], "membrane potential V (1)")
     ax.set_xlabel("time (s)")
     ax.set_title(f"Fig. 5 — rhythm generator with no input (σs = {exp.sigma_s_before:g})")
     fig.tight_layout()
-    paths.append(_save(fig, out / "fig5.png", plt))
+    paths.append(_save(fig, out / "fig5.png"))
 
     # Fig. 6: settled window before the step
     t0 = max(ts / 2, ts - 6.0)
     w = (t >= t0) & (t <= t0 + 4.0)
-    fig, axs = plt.subplots(6, 1, figsize=(7, 10), sharex=True)
+    fig, axs = new_figure(6, 1, figsize=(7, 10), sharex=True)
     _fe(axs[0], t[w], lay[w, 0], lay[w, 1], "PF (1)")
     _fe(axs[1], t[w], lay[w, 2], lay[w, 3], "MN (1)")
     _fe(axs[2], t[w], lay[w, 4], lay[w, 5], "SN (1)")
@@ -76,11 +75,11 @@ def hip_swing_figures(result: HipSwingResult, out: Path) -> list[Path]:
     axs[5].set_xlabel("time (s)")
     axs[0].set_title("Fig. 6 — PF, MN, SN, hip angle, CE lengths and forces (settled cycle)")
     fig.tight_layout()
-    paths.append(_save(fig, out / "fig6.png", plt))
+    paths.append(_save(fig, out / "fig6.png"))
 
     # Fig. 7: phase diagram of the settled cycle
     w = (t >= ts - 3.0 * pb) & (t < ts)
-    fig, ax = plt.subplots(figsize=(5, 4.5))
+    fig, ax = new_figure(figsize=(5, 4.5))
     ax.plot(hip[w], hipd[w], color="k", lw=1.0)
     ax.plot(hip[w][0], hipd[w][0], "o", color="tab:red", ms=4)
     ax.set_xlabel("hip angle (rad)")
@@ -88,12 +87,12 @@ def hip_swing_figures(result: HipSwingResult, out: Path) -> list[Path]:
     ax.set_title("Fig. 7 — hip phase diagram (3 settled cycles, overlaid)")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    paths.append(_save(fig, out / "fig7.png", plt))
+    paths.append(_save(fig, out / "fig7.png"))
 
     # Fig. 8: the σs step and its effect on every layer and the joint
     w = (t >= ts - 4.0) & (t <= min(exp.duration, ts + 8.0))
     sig = np.where(t < ts, exp.sigma_s_before, exp.sigma_s_after)
-    fig, axs = plt.subplots(6, 1, figsize=(7, 10), sharex=True)
+    fig, axs = new_figure(6, 1, figsize=(7, 10), sharex=True)
     axs[0].plot(t[w], sig[w], color="k", lw=1.2)
     axs[0].set_ylabel("σs (1)")
     axs[0].grid(alpha=0.3)
@@ -109,10 +108,10 @@ def hip_swing_figures(result: HipSwingResult, out: Path) -> list[Path]:
         ax.axvline(ts, color="grey", ls="--", lw=0.8)
     axs[0].set_title(f"Fig. 8 — σs stepped {exp.sigma_s_before:g} → {exp.sigma_s_after:g} at {ts:g} s")
     fig.tight_layout()
-    paths.append(_save(fig, out / "fig8.png", plt))
+    paths.append(_save(fig, out / "fig8.png"))
 
     # Fig. 9: phase diagrams before (solid) and after (dashed): one settled cycle each, plus the transient
-    fig, ax = plt.subplots(figsize=(5.5, 5))
+    fig, ax = new_figure(figsize=(5.5, 5))
     cb = [c for c in cycles(t, hip, level=float(hip[(t > ts / 2) & (t < ts)].mean()), t_from=ts / 2) if c[1] <= ts]
     ca = cycles(t, hip, level=float(hip[t > (ts + exp.duration) / 2].mean()), t_from=ts)
     cb = cb[-1] if cb else (ts - pb, ts)
@@ -129,11 +128,10 @@ def hip_swing_figures(result: HipSwingResult, out: Path) -> list[Path]:
     ax.legend(fontsize=8, frameon=False, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    paths.append(_save(fig, out / "fig9.png", plt))
+    paths.append(_save(fig, out / "fig9.png"))
     return paths
 
 
-def _save(fig, path: Path, plt) -> Path:
+def _save(fig, path: Path) -> Path:
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path

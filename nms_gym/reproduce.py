@@ -42,7 +42,6 @@ class HipSwingExperiment:
     i_inj_frequency: float = 0.0  # Hz
     sample_dt: float = 0.001  # s, recording interval (= the loop substep)
     settle_tol_rad: float = 0.01  # rad, a cycle is "settled" within this phase-plane distance of the final orbit
-    repeat_tol_rad: float = 1e-3  # rad, the stable-limit-cycle criterion on consecutive settled cycles
 
     def __post_init__(self) -> None:
         for name in ("duration", "step_time", "sigma_s_before", "sigma_s_after", "sample_dt", "settle_tol_rad"):

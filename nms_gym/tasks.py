@@ -30,7 +30,7 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from ._config import ConfigError, from_mapping, read_toml
+from ._config import ConfigError, from_mapping, override, read_toml
 
 REWARD_TERMS = ("reward_period", "reward_amplitude", "reward_effort", "reward_smooth")
 
@@ -73,13 +73,8 @@ class TaskParams:
         return _default_task()
 
     def updated(self, changes: dict) -> TaskParams:
-        """A validated copy with some fields changed (unknown fields are errors)."""
-        data = {k: getattr(self, k) for k in self.__dataclass_fields__}
-        unknown = sorted(set(changes) - set(data))
-        if unknown:
-            raise ConfigError(f"task: unknown key(s) {unknown}; valid keys are {sorted(data)}")
-        data.update(changes)
-        return from_mapping(TaskParams, data, where="task")
+        """A validated copy with some fields changed (unknown fields are errors naming them)."""
+        return override(self, changes, where="task")
 
 
 @functools.cache

@@ -82,3 +82,9 @@ def test_divergence_is_reported_with_time_and_entries(held):
         simulate(held, x0, lambda t: np.full(16, 1e6), 1.0, dt=0.01, method="rk4")
     err = info.value
     assert np.all(np.isfinite(err.state)) and 0.0 <= err.time < 1.0 and len(err.entries) == 5
+
+
+def test_long_sample_interval_is_not_an_infinite_loop(held):
+    """sample_dt spanning more integrator steps than one chunk (5000 steps of 1 ms) still advances."""
+    t, X = simulate(held, held.initial_state(), alternating_swing, 10.0, sample_dt=5.0)
+    assert t.tolist() == [0.0, 5.0, 10.0] and np.all(np.isfinite(X))

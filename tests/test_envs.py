@@ -170,6 +170,12 @@ def test_bad_actions_and_arguments():
         HipSwingEnv(render_mode="ascii")
     with pytest.raises(Exception, match="w_effrt"):
         HipSwingEnv(task={"w_effrt": 1.0})
+    with pytest.raises(ValueError, match="w_period: expected a finite number"):
+        HipSwingEnv(task={"w_period": float("nan")})
+    with pytest.raises(ValueError, match="control_dt"):
+        HipSwingEnv(control_dt="0.02")
+    with pytest.raises(ValueError, match="substep"):
+        HipSwingEnv(substep=-1.0)
 
 
 def test_rgb_array_render():

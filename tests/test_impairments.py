@@ -156,7 +156,10 @@ def test_custom_profile_file_and_list_forms(tmp_path):
         TARGET,
     )
     assert [(i.name, i.severity) for i in imps] == [
-        ("tremor", "moderate"), ("rigidity", "severe"), ("freezing", "mild"), ("weakness", "mild")
+        ("tremor", "moderate"),
+        ("rigidity", "severe"),
+        ("freezing", "mild"),
+        ("weakness", "mild"),
     ]
     assert imps[2].magnitudes.trembling is False and imps[3] is obj and obj.target is TARGET
     assert [d["name"] for d in describe(imps)] == ["tremor", "rigidity", "freezing", "weakness"]
@@ -203,8 +206,10 @@ def test_overrides_and_validation():
 # ----------------------------------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("sev", "alpha", "gain", "red"), [("mild", 0.95, 0.97, 0.0), ("moderate", 0.9, 0.95, 0.1),
-                                                          ("severe", 0.85, 0.9, 0.2)])
+@pytest.mark.parametrize(
+    ("sev", "alpha", "gain", "red"),
+    [("mild", 0.95, 0.97, 0.0), ("moderate", 0.9, 0.95, 0.1), ("severe", 0.85, 0.9, 0.2)],
+)
 def test_hypokinesia(sev, alpha, gain, red):
     imp = _ready(Hypokinesia(sev))
     cmd, mods = _step([imp], 1.0, 4)
@@ -398,8 +403,14 @@ def test_festination_ramp_decay_and_reset(sev, gain, decay):
 
 def test_composition_rules():
     n = 3
-    imps = [_ready(Hypokinesia("moderate"), n), _ready(Hypokinesia("severe"), n), _ready(Rigidity("mild"), n),
-            _ready(Rigidity("severe"), n), _ready(Tremor("mild"), n), _ready(Freezing("severe", hazard_per_s=1e6), n)]
+    imps = [
+        _ready(Hypokinesia("moderate"), n),
+        _ready(Hypokinesia("severe"), n),
+        _ready(Rigidity("mild"), n),
+        _ready(Rigidity("severe"), n),
+        _ready(Tremor("mild"), n),
+        _ready(Freezing("severe", hazard_per_s=1e6), n),
+    ]
     cmd, mods = _step(imps, 0.02, n)
     np.testing.assert_allclose(mods.mn_gain[:, :2], 0.95 * 0.9)  # gains multiply
     np.testing.assert_allclose(mods.u_tonic[:, :2], 0.03 + 0.08)  # tonic adds

@@ -126,3 +126,20 @@ def test_reproduce_cli_writes_figures_and_metrics(tmp_path):
     }  # fmt: skip
     assert required <= set(metrics)
     assert main(["reproduce", "--out", str(out), "--step-time", "90", "--no-progress"]) == 2
+
+
+def test_sensor_delay_beyond_the_delay_line_is_rejected():
+    from nms_gym.loop.closed_loop import HIST_LEN
+
+    loop = ClosedLoop()
+    st, cmd, mods = loop.initial_state(1), loop.command_buffer(1), LoopModifiers(1)
+    mods.sensor_delay[:] = HIST_LEN
+    with pytest.raises(ValueError, match="sensor_delay"):
+        loop.advance(st, cmd, mods, 1)
+    mods.sensor_delay[:] = 30  # a valid delay: the delayed reflex changes the motion
+    loop.advance(st, cmd, mods, 2000)
+    ref = loop.initial_state(1)
+    loop.advance(ref, cmd, LoopModifiers(1), 2000)
+    assert np.all(st.status == 0) and not np.array_equal(st.y, ref.y)
+    with pytest.raises(ValueError, match="t_end"):
+        loop.simulate(float("nan"))

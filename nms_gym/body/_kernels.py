@@ -112,13 +112,14 @@ PT_SEGS = np.array(
 PT_NDOF = np.array([3, 4, 5, 6, 4, 5, 6, 2, 4, 5, 6, 6, 4, 5, 6, 6], dtype=np.int64)
 CONTACT_POINTS = np.array([0, 7, 8, 9, 12, 13, 10, 11, 14, 15], dtype=np.int64)  # safety points, then heel/toe
 STICK_POINTS = np.array([0, 7, 8, 9, 10, 11, 12, 13, 14, 15], dtype=np.int64)
-GRF_POINTS_R = (10, 11)
-GRF_POINTS_L = (14, 15)
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
 def _muscle(lce, a, lm, fmax, lceopt, peeslack, seeslack, ksee, P, ek, want_jd):
-    """Hill muscle: returns (normalised SEE force, dLce/dt in Lceopt/s, d(dLce/dt)/dLce)."""
+    """Hill muscle: returns (normalised SEE force, dLce/dt in Lceopt/s, d(dLce/dt)/dLce, d(dLce/dt)/dLm).
+
+    The two derivatives are computed only when ``want_jd`` (else 0).
+    """
     hill_a = P[S_A]
     b = P[S_DAMP]
     # series elastic element (normalised by Fmax); 1 N/m bidirectional linear term

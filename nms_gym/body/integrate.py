@@ -1,19 +1,21 @@
 """Fixed-step integration of gait2de.
 
 **Scheme (default ``method="ros2"``).** gait2de is stiff: at low activation a taut muscle's CE length relaxes
-with time constants near 30 µs, so explicit RK4 needs steps of 0.5 ms (it is marginal at 1 ms and fails at
-2 ms). We use the two-stage linearly implicit Rosenbrock method ROS2 (Verwer, Spee, Blom & Hundsdorfer 1999,
-SIAM J. Sci. Comput. 20:1456) with ``W = I - γ h J_d``, γ = 1 + 1/√2, where ``J_d`` is diagonal and non-zero
-only in the 16 CE-length rows: each muscle's scalar ∂(dLce/dt)/∂Lce, computed analytically inside the
-kernel. ROS2 is second order for *any* W, so the CE lengths are treated implicitly (L-stable for their fast
-modes) while the multibody, activation (and, in the closed loop, neural) states stay explicit. Two model
-evaluations per step; no Newton iteration, no linear solve. The excitations are evaluated at both ends of
-the step (``u(t_n)`` in stage 1, ``u(t_n + h)`` in stage 2).
+with time constants near 30 µs, so explicit RK4 needs small steps (on the swing below: 0.25 ms for 0.01 rad;
+0.5 ms gives 0.40 rad and 1 ms diverges). We use the two-stage linearly implicit Rosenbrock method ROS2
+(Verwer, Spee, Blom & Hundsdorfer 1999, SIAM J. Sci. Comput. 20:1456) with ``W = I - γ h J_W``, γ = 1 + 1/√2,
+where ``J_W`` is non-zero only in the 16 CE-length rows and holds each muscle's own analytic derivatives: the
+stabilising part of ∂(dLce/dt)/∂Lce, and ∂(dLce/dt)/∂Lm · dLm/dq, the path-length coupling that lets the fast CE
+mode follow the moving joints (without it the swing below is 0.22 rad off at 1 ms). ROS2 is second order for *any*
+W, so the CE lengths are treated implicitly (L-stable for their fast modes) while the multibody, activation (and,
+in the closed loop, neural) states stay explicit. W is block-triangular: two model evaluations and a division per
+muscle per step, no Newton iteration, no linear solve. The excitations are evaluated at both ends of the step
+(``u(t_n)`` in stage 1, ``u(t_n + h)`` in stage 2).
 
-Accuracy on the trunk-fixed hip swing (see ``benchmarks/bench_body.py`` and ``tests/test_body_integrate.py``):
-the default step ``DEFAULT_DT`` keeps every joint angle within 0.01 rad of a 10× finer reference over 3 s.
-``method="rk4"`` (classical Runge–Kutta) is available for comparison; on the same swing it needs ``dt = 0.25e-3``
-to stay within 0.01 rad (0.4 ms: 0.05 rad, 0.5 ms: 0.40 rad, 1 ms diverges), so that is its default step.
+Accuracy on the 3 s trunk-held swing (``nms_gym.body.excitations.alternating_hip_swing``; see
+``benchmarks/bench_body.py`` and ``tests/test_body_integrate.py``): the default step ``DEFAULT_DT`` = 1 ms keeps
+every joint angle within 0.0046 rad of a 10× finer reference (2 ms: 0.019 rad). ``method="rk4"`` (classical
+Runge–Kutta) is available for comparison, with the 0.25 ms step it needs (``RK4_DT``) as its default.
 """
 
 from __future__ import annotations
@@ -107,7 +109,7 @@ def simulate(
     done = 0
     has_m = loads is not None
     while done < total:
-        n = min(_CHUNK_STEPS - _CHUNK_STEPS % nsub, total - done)
+        n = min(max(1, _CHUNK_STEPS // nsub) * nsub, total - done)  # whole samples per chunk
         times = (done + np.arange(n * per_step + 1) / per_step) * h
         UT = _tabulate("excitation", excitation, times, layout.NMUS)
         MT = _tabulate("loads", loads, times, layout.NDOF) if has_m else np.zeros((1, layout.NDOF))

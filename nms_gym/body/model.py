@@ -171,8 +171,6 @@ class Gait2de:
         """
         if q is None:
             q = np.array([0.0, 0.9538, 0.0, 0.0, -0.1, 0.0, 0.0, -0.1, 0.0])
-            if self.fixed_trunk is not None:
-                q[:3] = self.fixed_trunk
         q = np.asarray(q, dtype=np.float64).copy()
         _check_shape("q", q, (layout.NDOF,))
         if self.fixed_trunk is not None:

@@ -31,6 +31,10 @@ METRICS_WARMUP_S = 3.0  # s, start of the episode excluded from the clinical met
 TRACE_CAPACITY = 20_000  # control steps of hip angle kept per episode for the clinical metrics
 
 
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float | np.floating | np.integer) and not isinstance(v, bool) and math.isfinite(v)
+
+
 @dataclasses.dataclass(frozen=True)
 class EngineConfig:
     """Resolved construction arguments (all JSON-friendly)."""
@@ -49,10 +53,12 @@ class HipSwingEngine:
     def __init__(self, n: int, cfg: EngineConfig):
         if not isinstance(n, int) or n < 1:
             raise ValueError(f"num_envs: expected a positive integer, got {n!r}")
-        if not (math.isfinite(cfg.control_dt) and cfg.control_dt > 0):
+        if not (_is_number(cfg.control_dt) and cfg.control_dt > 0):
             raise ValueError(f"control_dt: expected a positive number of seconds, got {cfg.control_dt!r}")
-        if not (math.isfinite(cfg.initial_noise) and cfg.initial_noise >= 0):
+        if not (_is_number(cfg.initial_noise) and cfg.initial_noise >= 0):
             raise ValueError(f"initial_noise: expected a non-negative angle in rad, got {cfg.initial_noise!r}")
+        if cfg.substep is not None and not (_is_number(cfg.substep) and cfg.substep > 0):
+            raise ValueError(f"substep: expected a positive number of seconds or None, got {cfg.substep!r}")
         self.n = n
         self.cfg = cfg
         loop_cfg = LoopConfig.hip_swing()

@@ -16,6 +16,10 @@ from .core import EngineConfig, HipSwingEngine
 CONTROL_DT = 0.02  # s, default control period (50 Hz)
 
 
+def _failure(time_s: float) -> str:
+    return f"non-finite state at t = {time_s:.4f} s (integrator diverged)"
+
+
 def _scalar_info(info: dict[str, np.ndarray], row: int) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in info.items():
@@ -153,13 +157,11 @@ class HipSwingEnv(gym.Env):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (4,):
             raise ValueError(f"action: expected shape (4,), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action: non-finite values {a.tolist()} (expected finite numbers in [-1, 1])")
-        _, reward, terminated, info = self._engine.step(a[None, :])
+        _, reward, terminated, info = self._engine.step(a[None, :])  # validates finiteness
         info = _scalar_info(info, 0)
         done = bool(terminated[0])
         if done:
-            info["failure"] = f"non-finite state at t = {info['time']:.4f} s (integrator diverged)"
+            info["failure"] = _failure(info["time"])
         max_steps = self._cfg.max_episode_steps
         if done or (max_steps is not None and self._engine.steps[0] >= max_steps):
             info.update({f"clinical_{k}": v for k, v in self._engine.episode_metrics(0).items()})
@@ -245,7 +247,7 @@ class HipSwingVectorEnv(VectorEnv):
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         if seed is None:
             seeds = [None] * self.num_envs
-        elif isinstance(seed, int):
+        elif isinstance(seed, int | np.integer):
             seeds = [seed + i for i in range(self.num_envs)]
         else:
             if len(seed) != self.num_envs:
@@ -279,7 +281,7 @@ class HipSwingVectorEnv(VectorEnv):
             for i in rows:
                 fi = _scalar_info(info, i)
                 if terminated[i]:
-                    fi["failure"] = f"non-finite state at t = {fi['time']:.4f} s (integrator diverged)"
+                    fi["failure"] = _failure(fi["time"])
                 fi.update({f"clinical_{k}": v for k, v in eng.episode_metrics(i).items()})
                 final_obs[i] = obs[i].copy()
                 final_info[i] = fi
@@ -288,8 +290,6 @@ class HipSwingVectorEnv(VectorEnv):
             fresh = eng.info()
             for k, v in fresh.items():
                 info[k][rows] = v[rows]
-            for k in ("reward_period", "reward_amplitude", "reward_effort", "reward_smooth"):
-                info[k] = info[k].copy()
             info["final_obs"] = final_obs
             info["_final_obs"] = done.copy()
             info["final_info"] = final_info

@@ -5,8 +5,9 @@
 >>> [imp.name for imp in build_impairments("moderate", target)]
 ['hypokinesia', 'rigidity', 'tremor', 'variability']
 
-Per episode the env calls ``params = imp.body_params(params)`` and ``imp.reset(rng, n)``; per control step, after
-resetting its :class:`~nms_gym.loop.modifiers.LoopModifiers` to neutral, ``imp.apply(t, command, mods, activity)``
+When the env is built it calls ``params = imp.body_params(params)``; per episode ``imp.reset(rng, n)``; per control
+step, after resetting its :class:`~nms_gym.loop.modifiers.LoopModifiers` to neutral,
+``imp.apply(t, command, mods, activity)``
 for each impairment in order; ``imp.state_info()`` gives per-env values to log. See :mod:`.base` for the contract,
 :mod:`.library` for the impairments and ``magnitudes.toml`` for their magnitudes and sources.
 """

@@ -6,7 +6,7 @@ parsed strictly into the impairment's ``Magnitudes`` dataclass); any of them can
 
 It acts at up to three places, each called by the environment:
 
-* :meth:`Impairment.body_params` once per episode, on the :class:`~nms_gym.body.params.Gait2deParams`
+* :meth:`Impairment.body_params` once, when the environment is built, on the :class:`~nms_gym.body.params.Gait2deParams`
   (weakness, passive stiffness);
 * :meth:`Impairment.apply` once per control step, before the loop integrates the step: it changes the descending
   command (``[i_inj, σs, α_MLR, θ_MLR]`` per CPG) in place and writes below-command perturbations into the
@@ -65,7 +65,7 @@ CMD_I_INJ, CMD_SIGMA_S, CMD_ALPHA_MLR, CMD_THETA_MLR = 0, 1, 2, 3
 
 SIGMA_S_FLOOR = 0.5
 """Lowest σs an impairment may produce (1). σs must stay > 0 (it is a conductance); 0.5 is far below the
-oscillation threshold of the default cell (σs ≈ 4.6 at σf = 10, shared/notes/cpg_model.md §4.1), so the floor only
+oscillation threshold of the default cell (σs ≈ 4.3 at σf = 10, shared/notes/cpg_model.md §3.2), so the floor only
 guards positivity and never hides an effect. A commanded σs already below the floor is not raised."""
 
 REF_SIGMA_S = 10.0

@@ -111,6 +111,8 @@ def loop_run(
         STATUS[e] = 0
         d = DELAY[e]
         use_hold = d > 0
+        for c in range(ncpg):  # the delayed angles as of now (also used when nsub = 0)
+            hold[c] = HIST[e, c, (HPOS[e] - d + hl) % hl]
         for s in range(nsub):
             t = T[e]
             for c in range(ncpg):  # sensory history (delay line), sampled at the substep start

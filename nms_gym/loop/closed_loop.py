@@ -114,11 +114,12 @@ class ClosedLoop:
         for name in ("u", "layers", "forces", "status"):
             getattr(state, name)[rows] = getattr(sub, name)
 
-    def command_buffer(self, n: int, length: int = C_HEADER) -> np.ndarray:
-        """A packed-command array (n, n_cpg, length) with neutral constant commands (σs from each CPG)."""
-        buf = np.zeros((n, self.n_cpg, length))
+    def command_buffer(self, n: int) -> np.ndarray:
+        """A packed-command array (n, n_cpg, C_HEADER) of constant commands: each CPG's neutral command (its own
+        σs, i_inj 0, α_MLR 1, θ_MLR 0); overwrite entries with :meth:`write_commands`."""
+        buf = np.zeros((n, self.n_cpg, C_HEADER))
         for c, (pf, _) in enumerate(self.side_params):
-            buf[:, c] = MLRCommand.for_params(pf).pack()[:length] if length == C_HEADER else 0.0
+            buf[:, c] = MLRCommand.for_params(pf).pack()
         return buf
 
     @staticmethod
@@ -130,7 +131,16 @@ class ClosedLoop:
         buf[..., C_THETA_MLR] = command[..., 3]
 
     def advance(self, state: LoopState, packed_commands: np.ndarray, mods: LoopModifiers, nsub: int) -> None:
-        """Advance every loop by ``nsub`` substeps (in place). Failed rows get ``state.status > 0``."""
+        """Advance every loop by ``nsub`` substeps (in place). Failed rows get ``state.status > 0``.
+
+        Raises:
+            ValueError: a sensory delay outside [0, HIST_LEN) substeps (the delay line would wrap around).
+        """
+        d = mods.sensor_delay
+        if d.size and (d.min() < 0 or d.max() >= HIST_LEN):
+            raise ValueError(
+                f"sensor_delay: expected 0..{HIST_LEN - 1} substeps ({(HIST_LEN - 1) * self.h:g} s), got {d.max()}"
+            )
         K.loop_run(
             state.y, state.t, self.h, nsub, packed_commands, self.body.packed, self.pc, self.jdof, self.wmap,
             mods.mn_gain, mods.u_tonic, mods.tremor_amp, mods.tremor_freq, mods.tremor_phase, mods.sensor_delay,
@@ -161,6 +171,9 @@ class ClosedLoop:
         cmd = np.zeros((1, self.n_cpg, length))
         for i, p in enumerate(packs):
             cmd[0, i, : len(p)] = p
+        for name, val in (("t_end", t_end), ("sample_dt", sample_dt)):
+            if not (isinstance(val, int | float) and np.isfinite(val) and val > 0):
+                raise ValueError(f"{name}: expected a positive finite number of seconds, got {val!r}")
         nsamp = round(t_end / sample_dt)
         nsub = round(sample_dt / self.h)
         if nsamp < 1 or abs(nsamp * sample_dt - t_end) > 1e-9 * max(1.0, t_end):
