@@ -44,6 +44,10 @@ results: $(STAMP)
 	for env in HipSwing-v0 HipSwing-PD-moderate-v0; do for s in $(SEEDS); do \
 	  $(BIN)/python agents/train.py configs/agents/sac_hip_swing.toml --out runs/sac/$$env/seed$$s --no-progress-bar \
 	    --set seed=$$s --set env_id=\"nms_gym/$$env\" || exit 1; done; done
+	for s in $(SEEDS); do \
+	  $(BIN)/python agents/train.py configs/agents/ppo_hip_swing.toml --out runs/ppo1m/HipSwing-PD-moderate-v0/seed$$s \
+	    --no-progress-bar --set seed=$$s --set env_id=\"nms_gym/HipSwing-PD-moderate-v0\" --set total_timesteps=1000000 \
+	    --set eval_freq=100000 || exit 1; done
 	$(BIN)/python agents/results.py runs --out docs/results
 
 clean:

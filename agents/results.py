@@ -44,6 +44,7 @@ def collect(root: Path) -> dict:
             table[env].setdefault(base, {"mean": data[base]["mean"], "sd": data[base]["sd"]})
         cfg = json.loads((ev.parent / "config.json").read_text())
         entry["total_timesteps"] = cfg["total_timesteps"]
+        entry["algo"] = cfg["algo"]
     return table
 
 
@@ -55,15 +56,14 @@ def markdown(table: dict) -> str:
     head = "| env | controller | " + " | ".join(c[1] for c in COLUMNS) + " |"
     lines = [head, "|---|---|" + "---|" * len(COLUMNS)]
     for env, rows in table.items():
-        for name in ("constant_baseline", "random_baseline", "ppo", "sac"):
-            if name not in rows:
-                continue
+        agents = sorted(k for k in rows if k not in ("constant_baseline", "random_baseline"))
+        for name in ("constant_baseline", "random_baseline", *agents):
             r = rows[name]
             if "seeds" in r:
                 vals = {k: [s[k] for s in r["seeds"]] for k, _, _ in COLUMNS}
                 cells = [fmt(np.nanmean(vals[k]), np.nanstd(vals[k]), f) for k, _, f in COLUMNS]
                 minutes = np.nanmean(r["wall_s"]) / 60
-                label = f"{name.upper()} ({len(r['seeds'])} seeds, {r['total_timesteps']:,} steps, {minutes:.1f} min)"
+                label = f"{r['algo']} ({len(r['seeds'])} seeds, {r['total_timesteps']:,} steps, {minutes:.1f} min)"
             else:
                 cells = [fmt(r["mean"][k], r["sd"][k], f) for k, _, f in COLUMNS]
                 label = name.replace("_", " ")
@@ -80,12 +80,14 @@ def plot(table: dict, path: Path) -> None:
     envs = list(table)
     fig, axs = plt.subplots(1, len(envs), figsize=(4 * len(envs), 3.2), squeeze=False, sharey=True)
     for ax, env in zip(axs[0], envs, strict=True):
-        for name, color in (("ppo", "tab:red"), ("sac", "tab:blue")):
-            curves = table[env].get(name, {}).get("curves", [])
+        agents = sorted(k for k in table[env] if k not in ("constant_baseline", "random_baseline"))
+        for name, color in zip(agents, ("tab:red", "tab:blue", "tab:green", "tab:purple"), strict=False):
+            curves = table[env][name]["curves"]
+            label = f"{table[env][name]['algo']} {table[env][name]['total_timesteps'] // 1000}k"
             if curves:
                 steps = np.array(curves[0][0])
                 ys = np.array([c[1] for c in curves if len(c[1]) == len(steps)])
-                ax.plot(steps, ys.mean(0), color=color, label=f"{name.upper()} (mean of {len(ys)} seeds)")
+                ax.plot(steps, ys.mean(0), color=color, label=f"{label} (mean of {len(ys)} seeds)")
                 ax.fill_between(steps, ys.mean(0) - ys.std(0), ys.mean(0) + ys.std(0), color=color, alpha=0.2)
         c = table[env]["constant_baseline"]["mean"]["return"]
         ax.axhline(c, color="k", ls="--", lw=1, label="constant command (paper)")
