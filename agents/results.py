@@ -85,17 +85,17 @@ def plot(table: dict, path: Path) -> None:
             curves = table[env][name]["curves"]
             label = f"{table[env][name]['algo']} {table[env][name]['total_timesteps'] // 1000}k"
             if curves:
-                steps = np.array(curves[0][0])
+                steps = np.array(curves[0][0]) / 1000.0
                 ys = np.array([c[1] for c in curves if len(c[1]) == len(steps)])
                 ax.plot(steps, ys.mean(0), color=color, label=f"{label} (mean of {len(ys)} seeds)")
                 ax.fill_between(steps, ys.mean(0) - ys.std(0), ys.mean(0) + ys.std(0), color=color, alpha=0.2)
         c = table[env]["constant_baseline"]["mean"]["return"]
         ax.axhline(c, color="k", ls="--", lw=1, label="constant command (paper)")
         ax.set_title(env, fontsize=9)
-        ax.set_xlabel("environment steps")
+        ax.set_xlabel("environment steps (thousands)")
         ax.grid(alpha=0.3)
-    axs[0][0].set_ylabel("evaluation return")
-    axs[0][0].legend(fontsize=7, frameon=False)
+        ax.legend(fontsize=6, frameon=False, loc="lower right")
+    axs[0][0].set_ylabel("evaluation return (periodic eval)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
