@@ -48,6 +48,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         i_inj_amplitude=args.i_inj_amplitude,
         i_inj_frequency=args.i_inj_frequency,
     )
+    from .loop import ClosedLoop
+
+    t0 = time.perf_counter()
+    ClosedLoop().simulate(0.01)  # compiles the kernels on a first run (numba caches them for later processes)
+    print(f"kernels ready in {time.perf_counter() - t0:.1f} s")
     bar = _Progress(exp.duration, "hip swing")
     t0 = time.perf_counter()
     result = run_hip_swing(exp, progress=None if args.no_progress else bar)
@@ -68,6 +73,7 @@ def body_demo(out: Path) -> dict[str, float]:
     model = Gait2de(fixed_trunk=(0.0, 1.0, 0.0))
     il, gl = layout.muscle_index("R_Iliopsoas"), layout.muscle_index("R_Glutei")
 
+    simulate(model, model.initial_state(), excitation, 0.01)  # compiles the kernels on a first run (then cached)
     t0 = time.perf_counter()
     t, X = simulate(model, model.initial_state(), excitation, 5.0, sample_dt=0.005)
     wall = time.perf_counter() - t0
