@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import platform
 import sys
@@ -51,3 +52,14 @@ def machine_info(**extra: object) -> dict:
         "platform": platform.platform(),
         "loadavg_start": loadavg(),
     }
+
+
+def finish(R: dict, text: str, json_path: str | None) -> int:
+    """Print the report and, if asked, write every number (keys made JSON-safe) to ``json_path``."""
+    print()
+    print(text)
+    if json_path:
+        with open(json_path, "w") as f:
+            json.dump(R, f, indent=2, default=str)
+        print(f"\nwrote {json_path}")
+    return 0

@@ -38,7 +38,7 @@ import numpy as np
 # nms_gym/__init__.py existed resolves `nms_gym` as a namespace package without the registrations).
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from _common import loadavg, machine_info, verdict
+from _common import finish, loadavg, machine_info, verdict
 
 from nms_gym.body import Gait2de, SimulationDiverged, simulate
 from nms_gym.body.excitations import alternating_hip_swing as alternating_swing
@@ -336,15 +336,9 @@ def main(argv: list[str] | None = None) -> int:
     R["first_call"] = bench_first_call(args.quick, cold=not args.no_cold)
     R["machine"]["loadavg_end"] = loadavg()
 
-    print()
     text = report(R)
-    print(text)
-    if args.json:
-        R["batched"] = {str(k): v for k, v in R["batched"].items()}
-        with open(args.json, "w") as f:
-            json.dump(R, f, indent=2)
-        print(f"\nwrote {args.json}")
-    return 0
+    R["batched"] = {str(k): v for k, v in R["batched"].items()}  # JSON object keys must be strings
+    return finish(R, text, args.json)
 
 
 if __name__ == "__main__":

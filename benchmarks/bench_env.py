@@ -24,7 +24,6 @@ Timing is never part of the tests; see benchmarks/README.md.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import time
@@ -37,7 +36,7 @@ import numpy as np
 # nms_gym/__init__.py existed resolves `nms_gym` as a namespace package without the registrations).
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from _common import loadavg, machine_info, verdict
+from _common import finish, loadavg, machine_info, verdict
 
 import nms_gym
 from nms_gym.envs import spec
@@ -296,13 +295,7 @@ def main(argv: list[str] | None = None) -> int:
     print("[2] batched env ...", flush=True)
     R["vec"] = bench_vec(args.quick)
     R["machine"]["loadavg_end"] = loadavg()
-    print()
-    print(report(R))
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(R, f, indent=2)
-        print(f"\nwrote {args.json}")
-    return 0
+    return finish(R, report(R), args.json)
 
 
 if __name__ == "__main__":
