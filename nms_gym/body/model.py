@@ -79,8 +79,8 @@ class Gait2de:
         Raises:
             ValueError: wrong shapes (naming the argument and the expected shape) or non-finite inputs.
         """
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        u = np.ascontiguousarray(u, dtype=np.float64)
         if x.shape == (50,) and u.shape == (16,) and M is None:  # fast path: one state, no loads
             out = np.empty(K.NOUT)
             if K.dyn_one(x, u, self._zeros_m[0], False, self.packed, out, out, False) != 0:
@@ -90,7 +90,7 @@ class Gait2de:
             _check_shape("x", x, (layout.NSTATES,))
             _check_shape("u", u, (layout.NMUS,))
             has_m = M is not None
-            m = np.asarray(M, dtype=np.float64) if has_m else self._zeros_m[0]
+            m = np.ascontiguousarray(M, dtype=np.float64) if has_m else self._zeros_m[0]
             if has_m:
                 _check_shape("M", m, (layout.NDOF,))
             out = np.empty(K.NOUT)
@@ -111,19 +111,19 @@ class Gait2de:
         else:
             MM = self._zeros_m
         out = np.empty((n, K.NOUT))
-        bad = K.dyn_batch(X, U, MM, has_m, self.packed, out, out[:, :16], False)
+        bad = K.dyn_batch(X, U, MM, has_m, self.packed, out, self._zeros_m[0], False)
         if bad >= 0:
             _raise_nonfinite(X[bad], U[bad], MM[bad] if has_m else None, index=np.unravel_index(bad, lead))
         return _split(out.reshape(*lead, K.NOUT))
 
     def lce_jacobian_diagonal(self, x: np.ndarray, u: np.ndarray, M: np.ndarray | None = None) -> np.ndarray:
         """d(dLce_i/dt)/dLce_i (1/s) for each muscle at one state: the scalar Jacobians the integrator uses."""
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        u = np.ascontiguousarray(u, dtype=np.float64)
         _check_shape("x", x, (layout.NSTATES,))
         _check_shape("u", u, (layout.NMUS,))
         has_m = M is not None
-        m = np.asarray(M, dtype=np.float64) if has_m else self._zeros_m[0]
+        m = np.ascontiguousarray(M, dtype=np.float64) if has_m else self._zeros_m[0]
         out = np.empty(K.NOUT)
         jd = np.empty(2 * layout.NMUS)
         if K.dyn_one(x, u, m, has_m, self.packed, out, jd, True) != 0:

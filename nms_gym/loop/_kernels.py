@@ -13,8 +13,9 @@ import math
 import numba as nb
 import numpy as np
 
-from ..body._kernels import NOUT, NWORK, O_FORCE, dyn_core, finite, ros2_solve_body
-from ..neural.cpg import cpg_derivative, cpg_layers, injected_currents, mlr_at, sensory
+from ..body._kernels import NOUT, NWORK, O_FORCE, dyn_core, ros2_solve_body, row_finite
+from ..neural.cpg import kick_currents, mlr_values, mn_output, pf_output, rg_rates, sn_output
+from ..neural.params import P_SN_ALPHA_E, P_SN_ALPHA_F, P_SN_THETA_E, P_SN_THETA_F
 
 NB = 50  # body states
 NCS = 4  # states per CPG
@@ -22,56 +23,55 @@ NLAY = 6  # recorded layer outputs per CPG: PF_F, PF_E, MN_F, MN_E, SN_F, SN_E
 
 
 @nb.njit(cache=True, error_model="numpy")
-def loop_deriv(y, t, e, sysm, mods, phi_hold, use_hold, dy, jd, want_jd, wk):
-    """Derivative ``dy`` of env ``e``'s combined state ``y`` at time ``t``; also fills its excitations and layers.
+def loop_deriv(Ys, iy, t, e, CMD, cl, PB, PC, npc, jdof, wmap, mods, hold, use_hold, DY, jd, want_jd, U, LAY, OUT, ws):
+    """Derivative ``DY[0]`` of env ``e``'s combined state ``Ys[iy]`` at time ``t``; also fills its excitations
+    ``U[e]``, layer outputs ``LAY[e]`` and the body outputs ``OUT[0]``.
 
-    ``sysm = (CMD, PB, PC, jdof, wmap)`` (commands, body and CPG parameters, coupling), ``mods = (GAIN, TONIC,
-    TAMP, TFREQ, TPHASE)`` (the modifier rows), ``wk = (U, LAY, out, ws, m4, o4, s2)`` (outputs and scratch).
-    ``phi_hold`` holds the (delayed) joint angle per CPG when ``use_hold``; otherwise the sensory neurons read
-    the joint angle in ``y``. Returns the body kernel status (0 = ok).
+    ``CMD``: the packed MLR commands, flat (env, CPG, ``cl`` entries); ``PC``: the CPG parameters, flat (CPG, side,
+    ``npc`` entries; side 0 drives the flexor MN and SN, side 1 the extensor); ``mods = (GAIN, TONIC, TAMP,
+    TFREQ, TPHASE)``, the modifier rows. ``hold`` holds the (delayed) joint angle per CPG when ``use_hold``;
+    otherwise the sensory neurons read the joint angle in the state. Everything is addressed by offset (no array
+    views: each costs an allocation in numba). Returns the body kernel status (0 = ok).
     """
-    CMD, PB, PC, jdof, wmap = sysm
-    gain, tonic, tamp, tfreq, tphase = mods[0][e], mods[1][e], mods[2][e], mods[3][e], mods[4][e]
-    U, LAY, out, ws, m4, o4, s2 = wk
-    cmd, u, lay = CMD[e], U[e], LAY[e]
+    gain, tonic, tamp, tfreq, tphase = mods
     ncpg = jdof.shape[0]
     for i in range(16):
-        u[i] = 0.0
+        U[e, i] = 0.0
     for c in range(ncpg):
-        phi = phi_hold[c] if use_hold else y[jdof[c]]
-        pf = PC[c, 0]
-        pe = PC[c, 1]
-        sensory(phi, pf, s2)
-        sn_f = s2[0]
-        sensory(phi, pe, s2)
-        sn_e = s2[1]
-        mlr_at(t, cmd[c], m4)
-        yc = y[NB + NCS * c : NB + NCS * (c + 1)]
-        cpg_layers(yc, m4[2], m4[3], sn_f, sn_e, pf, o4)
-        pf_f = o4[0]
-        mn_f = o4[2]
-        cpg_layers(yc, m4[2], m4[3], sn_f, sn_e, pe, o4)
-        pf_e = o4[1]
-        mn_e = o4[3]
-        lay[c, 0] = pf_f
-        lay[c, 1] = pf_e
-        lay[c, 2] = mn_f
-        lay[c, 3] = mn_e
-        lay[c, 4] = sn_f
-        lay[c, 5] = sn_e
-        i_f, i_e = injected_currents(t, m4[0], pf)
-        cpg_derivative(yc, i_f, i_e, m4[1], pf, dy[NB + NCS * c : NB + NCS * (c + 1)])
+        phi = hold[c] if use_hold else Ys[iy, jdof[c]]
+        of = 2 * c * npc
+        oe = of + npc
+        sn_f = sn_output(phi, PC[of + P_SN_ALPHA_F], PC[of + P_SN_THETA_F])
+        sn_e = sn_output(phi, PC[oe + P_SN_ALPHA_E], PC[oe + P_SN_THETA_E])
+        i_inj, sigma_s, alpha, theta = mlr_values(t, CMD, (e * ncpg + c) * cl)
+        b = NB + NCS * c
+        v_f = Ys[iy, b]
+        v_e = Ys[iy, b + 2]
+        pf_f = pf_output(v_f, alpha, theta, PC, of)
+        pf_e = pf_output(v_e, alpha, theta, PC, oe)
+        mn_f = mn_output(pf_f, sn_f, PC, of)
+        mn_e = mn_output(pf_e, sn_e, PC, oe)
+        LAY[e, c, 0] = pf_f
+        LAY[e, c, 1] = pf_e
+        LAY[e, c, 2] = mn_f
+        LAY[e, c, 3] = mn_e
+        LAY[e, c, 4] = sn_f
+        LAY[e, c, 5] = sn_e
+        i_f, i_e = kick_currents(t, i_inj, PC, of)
+        DY[0, b], DY[0, b + 1], DY[0, b + 2], DY[0, b + 3] = rg_rates(
+            v_f, Ys[iy, b + 1], v_e, Ys[iy, b + 3], i_f, i_e, sigma_s, PC, of
+        )
         for i in range(16):
-            u[i] += wmap[c, 0, i] * mn_f + wmap[c, 1, i] * mn_e
-    tw = 2.0 * math.pi * tfreq * t
+            U[e, i] += wmap[c, 0, i] * mn_f + wmap[c, 1, i] * mn_e
+    tw = 2.0 * math.pi * tfreq[e] * t
     for i in range(16):
-        v = gain[i] * u[i] + tonic[i]
-        if tamp[i] != 0.0:
-            v += tamp[i] * math.sin(tw + tphase[i])
-        u[i] = min(max(v, 0.0), 1.0)
-    st = dyn_core(y[:NB], u, u, False, PB, out, jd, want_jd, ws)
+        v = gain[e, i] * U[e, i] + tonic[e, i]
+        if tamp[e, i] != 0.0:
+            v += tamp[e, i] * math.sin(tw + tphase[e, i])
+        U[e, i] = min(max(v, 0.0), 1.0)
+    st = dyn_core(Ys, iy, U, e, U, e, False, PB, OUT, 0, jd, want_jd, ws)
     for i in range(NB):
-        dy[i] = out[i]
+        DY[0, i] = OUT[0, i]
     return st
 
 
@@ -85,29 +85,27 @@ def loop_run(
     modifier rows, ``HIST[e]`` the joint-angle ring buffer (n_cpg, L_hist) with write position ``HPOS[e]``.
     Outputs at the final state: ``U[e]`` excitations, ``LAY[e]`` layer outputs, ``FORCE[e]`` muscle forces (N).
     ``STATUS[e]`` is set to 0, or to 1 + the substep index at which the state became non-finite (the env's
-    state is then left at the last finite value and not advanced further).
+    state is then left at the last finite value and not advanced further). CMD and PC must be C-contiguous.
     """
     n = Y.shape[0]
     ny = Y.shape[1]
     ncpg = jdof.shape[0]
     hl = HIST.shape[2]
-    f = np.empty(ny)
-    k1 = np.empty(ny)
-    y2 = np.empty(ny)
-    r = np.empty(ny)
+    cmd = CMD.reshape(-1)
+    cl = CMD.shape[2]
+    pc = PC.reshape(-1)
+    npc = PC.shape[2]
+    F = np.empty((1, ny))
+    K1 = np.empty((1, ny))
+    Y2 = np.empty((1, ny))
+    R = np.empty((1, ny))
     yprev = np.empty(ny)
-    out = np.empty(NOUT)
+    out = np.empty((1, NOUT))
     jd = np.empty(48)
     ws = np.empty(NWORK)
-    m4 = np.empty(4)
-    o4 = np.empty(4)
-    s2 = np.empty(2)
     hold = np.empty(ncpg)
-    sysm = (CMD, PB, PC, jdof, wmap)
     mods = (GAIN, TONIC, TAMP, TFREQ, TPHASE)
-    wk = (U, LAY, out, ws, m4, o4, s2)
     for e in range(n):
-        y = Y[e]
         STATUS[e] = 0
         d = DELAY[e]
         use_hold = d > 0
@@ -116,35 +114,38 @@ def loop_run(
         for s in range(nsub):
             t = T[e]
             for c in range(ncpg):  # sensory history (delay line), sampled at the substep start
-                HIST[e, c, HPOS[e]] = y[jdof[c]]
+                HIST[e, c, HPOS[e]] = Y[e, jdof[c]]
                 hold[c] = HIST[e, c, (HPOS[e] - d + hl) % hl]
             HPOS[e] = (HPOS[e] + 1) % hl
             for i in range(ny):
-                yprev[i] = y[i]
-            st = loop_deriv(y, t, e, sysm, mods, hold, use_hold, f, jd, True, wk)
+                yprev[i] = Y[e, i]
+            st = loop_deriv(Y, e, t, e, cmd, cl, PB, pc, npc, jdof, wmap, mods, hold, use_hold, F, jd, True, U, LAY,
+                            out, ws)  # fmt: skip
             if st == 0:
-                ros2_solve_body(f, k1, jd, PB, h)
+                ros2_solve_body(F, 0, K1, 0, jd, PB, h)
                 for i in range(NB, ny):
-                    k1[i] = f[i]
+                    K1[0, i] = F[0, i]
                 for i in range(ny):
-                    y2[i] = y[i] + h * k1[i]
-                st = loop_deriv(y2, t + h, e, sysm, mods, hold, use_hold, f, jd[32:], False, wk)
+                    Y2[0, i] = Y[e, i] + h * K1[0, i]
+                st = loop_deriv(Y2, 0, t + h, e, cmd, cl, PB, pc, npc, jdof, wmap, mods, hold, use_hold, F, jd, False,
+                                U, LAY, out, ws)  # fmt: skip
             if st == 0:
                 for i in range(ny):
-                    r[i] = f[i] - 2.0 * k1[i]
-                ros2_solve_body(r, y2, jd, PB, h)
+                    R[0, i] = F[0, i] - 2.0 * K1[0, i]
+                ros2_solve_body(R, 0, Y2, 0, jd, PB, h)
                 for i in range(NB, ny):
-                    y2[i] = r[i]
+                    Y2[0, i] = R[0, i]
                 for i in range(ny):
-                    y[i] += h * (1.5 * k1[i] + 0.5 * y2[i])
+                    Y[e, i] += h * (1.5 * K1[0, i] + 0.5 * Y2[0, i])
                 T[e] = t + h
-            if st != 0 or not finite(y):
+            if st != 0 or not row_finite(Y, e, ny):
                 for i in range(ny):
-                    y[i] = yprev[i]
+                    Y[e, i] = yprev[i]
                 T[e] = t
                 STATUS[e] = 1 + s
                 break
         # outputs at the final state (one more evaluation; its derivative is discarded)
-        loop_deriv(y, T[e], e, sysm, mods, hold, use_hold, f, jd, False, wk)
+        loop_deriv(Y, e, T[e], e, cmd, cl, PB, pc, npc, jdof, wmap, mods, hold, use_hold, F, jd, False, U, LAY, out,
+                   ws)  # fmt: skip
         for i in range(16):
-            FORCE[e, i] = out[O_FORCE + i]
+            FORCE[e, i] = out[0, O_FORCE + i]

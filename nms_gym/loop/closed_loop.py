@@ -142,7 +142,8 @@ class ClosedLoop:
                 f"sensor_delay: expected 0..{HIST_LEN - 1} substeps ({(HIST_LEN - 1) * self.h:g} s), got {d.max()}"
             )
         K.loop_run(
-            state.y, state.t, self.h, nsub, packed_commands, self.body.packed, self.pc, self.jdof, self.wmap,
+            state.y, state.t, self.h, nsub, np.ascontiguousarray(packed_commands), self.body.packed, self.pc,
+            self.jdof, self.wmap,
             mods.mn_gain, mods.u_tonic, mods.tremor_amp, mods.tremor_freq, mods.tremor_phase, mods.sensor_delay,
             state.hist, state.hpos, state.u, state.layers, state.forces, state.status,
         )  # fmt: skip

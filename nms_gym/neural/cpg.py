@@ -9,6 +9,10 @@ a closed-loop integrator can call them inside its own fixed-step loop, next to t
 * :func:`injected_currents` — the command current plus the start pulse (kick), mirrored to F and E;
 * :func:`mlr_at` — evaluation of a packed :class:`~nms_gym.neural.params.MLRCommand` at a time.
 
+Each array function wraps a scalar core (:func:`rg_rates`, :func:`pf_output`, :func:`mn_output`, :func:`sn_output`,
+:func:`kick_currents`, :func:`mlr_values`) that reads its parameters at an offset of a flat array and returns floats;
+the compiled closed loop calls the cores directly, since every array view costs an allocation in numba.
+
 State layout per CPG (``N_CPG_STATES = 4``): ``[V_F, q_F, V_E, q_E]`` (indices ``S_V_F, S_Q_F, S_V_E, S_Q_E``).
 Layer output layout (``N_LAYER_OUTPUTS = 4``): ``[PF_F, PF_E, MN_F, MN_E]``. Parameter layouts: the ``P_*`` and ``C_*``
 constants of :mod:`nms_gym.neural.params`.
@@ -82,10 +86,16 @@ __all__ = [
     "cpg_derivative",
     "cpg_layers",
     "injected_currents",
+    "kick_currents",
     "logistic",
     "mlr_at",
+    "mlr_values",
+    "mn_output",
+    "pf_output",
+    "rg_rates",
     "sensory",
     "simulate_cpg",
+    "sn_output",
 ]
 
 N_CPG_STATES = 4
@@ -117,6 +127,30 @@ def logistic(x: float) -> float:
 
 
 @numba.njit(cache=True)
+def rg_rates(
+    v_f: float, q_f: float, v_e: float, q_e: float, i_F: float, i_E: float, sigma_s: float, p: np.ndarray, o: int
+) -> tuple[float, float, float, float]:
+    """d/dt of the RG pair ``(V_F, q_F, V_E, q_E)`` with the packed parameters at ``p[o:]``: the scalar core of
+    :func:`cpg_derivative` (the compiled closed loop calls it without building array views)."""
+    tau_m = p[o + P_TAU_M]
+    tau_s = tau_m * p[o + P_TAU_S_OVER_TAU_M]
+    a_f = p[o + P_A_F]
+    g = p[o + P_SIGMA_F] / a_f
+    e_s = p[o + P_E_S]
+    w = p[o + P_RECIP_WEIGHT]
+    if w != 0.0:
+        k = p[o + P_RECIP_SLOPE_K]
+        i_F = i_F - w * logistic(v_e / k)
+        i_E = i_E - w * logistic(v_f / k)
+    return (
+        -(v_f - a_f * math.tanh(g * v_f) + q_f - i_F) / tau_m,
+        (-q_f + sigma_s * (v_f - e_s)) / tau_s,
+        -(v_e - a_f * math.tanh(g * v_e) + q_e - i_E) / tau_m,
+        (-q_e + sigma_s * (v_e - e_s)) / tau_s,
+    )
+
+
+@numba.njit(cache=True)
 def cpg_derivative(y: np.ndarray, i_F: float, i_E: float, sigma_s: float, p: np.ndarray, dy: np.ndarray) -> None:
     """Write d/dt of the RG pair state ``y = [V_F, q_F, V_E, q_E]`` into ``dy`` (both float64, shape (4,)).
 
@@ -130,24 +164,23 @@ def cpg_derivative(y: np.ndarray, i_F: float, i_E: float, sigma_s: float, p: np.
 
     With ``p[P_RECIP_WEIGHT] = w > 0`` each cell also receives −w·σ(V_other/k) (reciprocal inhibition).
     """
-    tau_m = p[P_TAU_M]
-    tau_s = tau_m * p[P_TAU_S_OVER_TAU_M]
-    a_f = p[P_A_F]
-    g = p[P_SIGMA_F] / a_f
-    e_s = p[P_E_S]
-    v_f = y[0]
-    q_f = y[1]
-    v_e = y[2]
-    q_e = y[3]
-    w = p[P_RECIP_WEIGHT]
-    if w != 0.0:
-        k = p[P_RECIP_SLOPE_K]
-        i_F = i_F - w * logistic(v_e / k)
-        i_E = i_E - w * logistic(v_f / k)
-    dy[0] = -(v_f - a_f * math.tanh(g * v_f) + q_f - i_F) / tau_m
-    dy[1] = (-q_f + sigma_s * (v_f - e_s)) / tau_s
-    dy[2] = -(v_e - a_f * math.tanh(g * v_e) + q_e - i_E) / tau_m
-    dy[3] = (-q_e + sigma_s * (v_e - e_s)) / tau_s
+    dy[0], dy[1], dy[2], dy[3] = rg_rates(y[0], y[1], y[2], y[3], i_F, i_E, sigma_s, p, 0)
+
+
+@numba.njit(cache=True)
+def pf_output(v: float, alpha_mlr: float, theta_mlr: float, p: np.ndarray, o: int) -> float:
+    """One pattern-formation neuron: σ(α·α_MLR·(w_rg_pf·V − (θ + θ_MLR))), parameters at ``p[o:]``."""
+    gain = p[o + P_PF_ALPHA] * alpha_mlr
+    thr = p[o + P_PF_THETA] + theta_mlr
+    return logistic(gain * (p[o + P_W_RG_PF] * v / PF_DIVISOR - thr))
+
+
+@numba.njit(cache=True)
+def mn_output(pf: float, sn: float, p: np.ndarray, o: int) -> float:
+    """One motoneuron: σ(α_MN·((w_pf_mn·PF + w_sn_mn·SN)/2 − θ_MN)) clipped to [0, 1], parameters at ``p[o:]``."""
+    drive = (p[o + P_W_PF_MN] * pf + p[o + P_W_SN_MN] * sn) / MN_DIVISOR
+    mn = logistic(p[o + P_MN_ALPHA] * (drive - p[o + P_MN_THETA]))
+    return min(max(mn, 0.0), 1.0)
 
 
 @numba.njit(cache=True)
@@ -169,21 +202,18 @@ def cpg_layers(
         p: packed :class:`CPGParams`.
         out: output, overwritten.
     """
-    gain = p[P_PF_ALPHA] * alpha_mlr
-    thr = p[P_PF_THETA] + theta_mlr
-    w_rg = p[P_W_RG_PF]
-    pf_f = logistic(gain * (w_rg * y[0] / PF_DIVISOR - thr))
-    pf_e = logistic(gain * (w_rg * y[2] / PF_DIVISOR - thr))
-    a_mn = p[P_MN_ALPHA]
-    th_mn = p[P_MN_THETA]
-    w_pf = p[P_W_PF_MN]
-    w_sn = p[P_W_SN_MN]
-    mn_f = logistic(a_mn * ((w_pf * pf_f + w_sn * sn_F) / MN_DIVISOR - th_mn))
-    mn_e = logistic(a_mn * ((w_pf * pf_e + w_sn * sn_E) / MN_DIVISOR - th_mn))
+    pf_f = pf_output(y[0], alpha_mlr, theta_mlr, p, 0)
+    pf_e = pf_output(y[2], alpha_mlr, theta_mlr, p, 0)
     out[0] = pf_f
     out[1] = pf_e
-    out[2] = min(max(mn_f, 0.0), 1.0)
-    out[3] = min(max(mn_e, 0.0), 1.0)
+    out[2] = mn_output(pf_f, sn_F, p, 0)
+    out[3] = mn_output(pf_e, sn_E, p, 0)
+
+
+@numba.njit(cache=True)
+def sn_output(phi: float, alpha: float, theta: float) -> float:
+    """One sensory neuron: σ(α·(φ − θ)) for the joint angle ``phi`` (rad)."""
+    return logistic(alpha * (phi - theta))
 
 
 @numba.njit(cache=True)
@@ -193,8 +223,18 @@ def sensory(phi: float, p: np.ndarray, out2: np.ndarray) -> None:
     SN_X = σ(α_X·(φ − θ_X)) = 1/(1 + exp(α_X·(θ_X − φ))): with the default α_F > 0, θ_F = +limit, SN_F rises towards 1
     as the joint nears its flexion limit; with α_E < 0, θ_E = −limit, SN_E rises as φ decreases to the extension limit.
     """
-    out2[0] = logistic(p[P_SN_ALPHA_F] * (phi - p[P_SN_THETA_F]))
-    out2[1] = logistic(p[P_SN_ALPHA_E] * (phi - p[P_SN_THETA_E]))
+    out2[0] = sn_output(phi, p[P_SN_ALPHA_F], p[P_SN_THETA_F])
+    out2[1] = sn_output(phi, p[P_SN_ALPHA_E], p[P_SN_THETA_E])
+
+
+@numba.njit(cache=True)
+def kick_currents(t: float, i_inj: float, p: np.ndarray, o: int) -> tuple[float, float]:
+    """:func:`injected_currents` with the packed parameters at ``p[o:]``."""
+    onset = p[o + P_KICK_ONSET]
+    kick = 0.0
+    if t >= onset and t < onset + p[o + P_KICK_WIDTH]:
+        kick = p[o + P_KICK_AMPLITUDE]
+    return i_inj + kick, -i_inj - kick
 
 
 @numba.njit(cache=True)
@@ -204,11 +244,7 @@ def injected_currents(t: float, i_inj: float, p: np.ndarray) -> tuple[float, flo
     F gets ``i_inj + kick`` and E gets ``−i_inj − kick``, with kick = ``p[P_KICK_AMPLITUDE]`` for
     t in [onset, onset + width) and 0 otherwise.
     """
-    onset = p[P_KICK_ONSET]
-    kick = 0.0
-    if t >= onset and t < onset + p[P_KICK_WIDTH]:
-        kick = p[P_KICK_AMPLITUDE]
-    return i_inj + kick, -i_inj - kick
+    return kick_currents(t, i_inj, p, 0)
 
 
 @numba.njit(cache=True)
@@ -223,24 +259,31 @@ def _step_lookup(t: float, base: float, c: np.ndarray, start: int, n: int) -> fl
 
 
 @numba.njit(cache=True)
+def mlr_values(t: float, c: np.ndarray, o: int) -> tuple[float, float, float, float]:
+    """``(i_inj, sigma_s, alpha_MLR, theta_MLR)`` at time ``t`` (s) of the packed command at ``c[o:]``."""
+    n_i0 = int(c[o + C_N_I0_STEPS])
+    n_sig = int(c[o + C_N_SIGMA_STEPS])
+    n_alpha = int(c[o + C_N_ALPHA_STEPS])
+    n_theta = int(c[o + C_N_THETA_STEPS])
+    start = o + C_HEADER
+    i0 = _step_lookup(t, c[o + C_I0], c, start, n_i0)
+    start += 2 * n_i0
+    sigma_s = _step_lookup(t, c[o + C_SIGMA_S], c, start, n_sig)
+    start += 2 * n_sig
+    alpha = _step_lookup(t, c[o + C_ALPHA_MLR], c, start, n_alpha)
+    start += 2 * n_alpha
+    theta = _step_lookup(t, c[o + C_THETA_MLR], c, start, n_theta)
+    i_inj = i0 + c[o + C_I_AMPLITUDE] * math.sin(2.0 * math.pi * c[o + C_I_FREQUENCY] * t + c[o + C_I_PHASE])
+    return i_inj, sigma_s, alpha, theta
+
+
+@numba.njit(cache=True)
 def mlr_at(t: float, c: np.ndarray, out4: np.ndarray) -> None:
     """Write ``[i_inj, sigma_s, alpha_MLR, theta_MLR]`` at time ``t`` (s) into ``out4`` from a packed command ``c``.
 
     ``c`` is ``MLRCommand.pack()``; the result equals ``MLRCommand.at(t)``.
     """
-    n_i0 = int(c[C_N_I0_STEPS])
-    n_sig = int(c[C_N_SIGMA_STEPS])
-    n_alpha = int(c[C_N_ALPHA_STEPS])
-    n_theta = int(c[C_N_THETA_STEPS])
-    start = C_HEADER
-    i0 = _step_lookup(t, c[C_I0], c, start, n_i0)
-    start += 2 * n_i0
-    out4[1] = _step_lookup(t, c[C_SIGMA_S], c, start, n_sig)
-    start += 2 * n_sig
-    out4[2] = _step_lookup(t, c[C_ALPHA_MLR], c, start, n_alpha)
-    start += 2 * n_alpha
-    out4[3] = _step_lookup(t, c[C_THETA_MLR], c, start, n_theta)
-    out4[0] = i0 + c[C_I_AMPLITUDE] * math.sin(2.0 * math.pi * c[C_I_FREQUENCY] * t + c[C_I_PHASE])
+    out4[0], out4[1], out4[2], out4[3] = mlr_values(t, c, 0)
 
 
 @numba.njit(cache=True)
