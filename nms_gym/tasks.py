@@ -109,6 +109,7 @@ class SwingTrackingTask:
         self.target = np.zeros((n, 2))  # current P*, A*
         self.target_next = np.zeros((n, 2))  # after the change
         self.change_time = np.full(n, np.inf)
+        self._w = self.weights()
 
     def reset_rows(self, rows: np.ndarray, rngs: list[np.random.Generator], hip: np.ndarray) -> None:
         """Draw new targets for ``rows`` (one generator per row, in order) and clear their estimates."""
@@ -138,18 +139,30 @@ class SwingTrackingTask:
             self.period_est, self.amp_est, self.target, self.target_next, self.change_time,
         )  # fmt: skip
 
+    def weights(self) -> np.ndarray:
+        """The reward weights in ``REWARD_TERMS`` order."""
+        p = self.params
+        return np.array([p.w_period, p.w_amplitude, p.w_effort, p.w_smooth])
+
+    def reward_into(
+        self, U: np.ndarray, driven: np.ndarray, action: np.ndarray, prev_action: np.ndarray, out: np.ndarray
+    ) -> None:
+        """Write the reward terms of every row into ``out[:, :4]`` and the reward (their sum) into ``out[:, 4]``.
+
+        ``U[:, driven]`` (float64, (n, 16) and int64 indices) are the driven muscles' excitations; ``action`` and
+        ``prev_action`` (n, 4) float64 the normalised actions. The same numbers as :meth:`reward`, without
+        allocating (the env's per-step path)."""
+        _reward_terms(self.period_est, self.amp_est, self.target, U, driven, action, prev_action, self._w, out)
+
     def reward(self, u_driven: np.ndarray, action: np.ndarray, prev_action: np.ndarray) -> dict[str, np.ndarray]:
         """The weighted reward terms (arrays of shape (n,)), in ``REWARD_TERMS`` order."""
-        p = self.params
-        pt, at = self.target[:, 0], self.target[:, 1]
-        perr = np.where(np.isfinite(self.period_est), np.abs(self.period_est - pt) / pt, 1.0)
-        aerr = np.abs(self.amp_est - at) / at
-        return {
-            "reward_period": -p.w_period * np.minimum(perr, 1.0),
-            "reward_amplitude": -p.w_amplitude * np.minimum(aerr, 1.0),
-            "reward_effort": -p.w_effort * np.mean(u_driven**2, axis=1),
-            "reward_smooth": -p.w_smooth * np.mean((action - prev_action) ** 2, axis=1) / 4.0,
-        }
+        out = np.empty((self.n, len(REWARD_TERMS) + 1))
+        u = np.ascontiguousarray(u_driven, dtype=np.float64)
+        _reward_terms(
+            self.period_est, self.amp_est, self.target, u, np.arange(u.shape[1]), np.asarray(action, np.float64),
+            np.asarray(prev_action, np.float64), self._w, out,
+        )  # fmt: skip
+        return {k: out[:, j] for j, k in enumerate(REWARD_TERMS)}
 
     @staticmethod
     def total(terms: dict[str, np.ndarray]) -> np.ndarray:
@@ -158,6 +171,32 @@ class SwingTrackingTask:
         for k in REWARD_TERMS[1:]:
             total = total + terms[k]
         return total
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _reward_terms(period_est, amp_est, target, U, driven, action, prev_action, w, out):
+    """out[:, 0:4] = the reward terms of every row (module docstring), out[:, 4] = their sum in that order.
+
+    ``U[:, driven]`` are the driven muscles' excitations."""
+    n = out.shape[0]
+    nd = driven.shape[0]
+    na = action.shape[1]
+    for i in range(n):
+        pt = target[i, 0]
+        at = target[i, 1]
+        perr = abs(period_est[i] - pt) / pt if np.isfinite(period_est[i]) else 1.0
+        aerr = abs(amp_est[i] - at) / at
+        eff = 0.0
+        for j in range(nd):
+            eff += U[i, driven[j]] ** 2
+        sm = 0.0
+        for j in range(na):
+            sm += (action[i, j] - prev_action[i, j]) ** 2
+        out[i, 0] = -w[0] * min(perr, 1.0)
+        out[i, 1] = -w[1] * min(aerr, 1.0)
+        out[i, 2] = -w[2] * (eff / nd)
+        out[i, 3] = -w[3] * (sm / na) / 4.0
+        out[i, 4] = ((out[i, 0] + out[i, 1]) + out[i, 2]) + out[i, 3]
 
 
 @nb.njit(cache=True, error_model="numpy")

@@ -29,6 +29,10 @@ ACTIVITY_REF_RAD = 2.0
 HISTORY_S = 2.5  # s, longest window of the amplitude estimate (a period beyond it is cut to it)
 METRICS_WARMUP_S = 3.0  # s, start of the episode excluded from the clinical metrics (the rhythm's start-up transient)
 TRACE_CAPACITY = 20_000  # control steps of hip angle kept per episode for the clinical metrics
+_INFO_SCALARS = (
+    "time", "hip_angle", "knee_angle", "ankle_angle", "excitation_flexor", "excitation_extensor", "target_period_s",
+    "target_amplitude_rad", "period_estimate_s", "amplitude_estimate_rad",
+)  # fmt: skip
 
 
 def _is_number(v: Any) -> bool:
@@ -100,6 +104,18 @@ class HipSwingEngine:
         self.steps = np.zeros(n, dtype=np.int64)
         self.trace = np.zeros((n, TRACE_CAPACITY + 1))
         self.failed = np.zeros(n, dtype=bool)
+        # per-step buffers and index maps of the compiled observation / reward helpers
+        self._rows = np.arange(n)
+        self._action = np.zeros((n, len(spec.ACTIONS)))
+        self._terms = np.zeros((n, len(REWARD_TERMS) + 1))  # the terms, then their sum (the reward)
+        self._term_views = {k: self._terms[:, j] for j, k in enumerate(REWARD_TERMS)}
+        self._driven = np.array([self.flexor, self.extensor], dtype=np.int64)
+        j = self.joints
+        self._obs_yidx = np.array(
+            [*j, 9 + j[0], 9 + j[1], 9 + j[2], 50, 51, 52, 53,
+             34 + self.flexor, 34 + self.extensor, 18 + self.flexor, 18 + self.extensor],
+            dtype=np.int64,
+        )  # fmt: skip
         for imp in self.impairments:  # allocate their per-env state; every row is re-drawn at its reset
             imp.reset(np.random.default_rng(0), n)
 
@@ -138,50 +154,47 @@ class HipSwingEngine:
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Advance all rows one control step. Returns (reward terms dict, total reward, terminated, info arrays)."""
+        terms, reward, terminated = self.advance(action)
+        return terms, reward, terminated, self.info(terms)
+
+    def advance(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+        """:meth:`step` without building the info arrays: (reward terms, total reward, terminated). The arrays
+        are the engine's buffers, overwritten by the next step (copy what you keep)."""
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (self.n, len(spec.ACTIONS)):
             raise ValueError(f"action: expected shape {(self.n, len(spec.ACTIONS))}, got {action.shape}")
-        if not np.all(np.isfinite(action)):
+        if not np.isfinite(action).all():
             bad = np.argwhere(~np.isfinite(action))
             raise ValueError(f"action: non-finite values at {bad.tolist()} (expected finite numbers in [-1, 1])")
-        action = np.clip(action, -1.0, 1.0)
-        self.agent_command[:] = spec.to_physical(action)
+        action = np.clip(action, -1.0, 1.0, out=self._action)
+        self.agent_command[:] = spec.to_physical(action, clipped=True)
         self.command[:] = self.agent_command[:, None, :]
-        self.mods.reset()
         if self.impairments:
+            self.mods.reset()
             activity = np.clip(self.task.amp_est / ACTIVITY_REF_RAD, 0.0, 1.0)
             for imp in self.impairments:
                 imp.apply(self.state.t, self.command, self.mods, activity)
         self.loop.write_commands(self.cmd, self.command)
         self.loop.advance(self.state, self.cmd, self.mods, self.nsub)
-        self.failed = self.state.status > 0
+        np.greater(self.state.status, 0, out=self.failed)
         hip = self.state.y[:, self.joints[0]]
         self.task.update(self.state.t, hip)
-        u = self.state.u[:, [self.flexor, self.extensor]]
-        terms = self.task.reward(u, action, self.prev_action)
-        reward = SwingTrackingTask.total(terms)
+        self.task.reward_into(self.state.u, self._driven, action, self.prev_action, self._terms)
         self.prev_action[:] = action
         self.steps += 1
-        k = np.minimum(self.steps, TRACE_CAPACITY)
-        self.trace[np.arange(self.n), k] = hip
-        return terms, reward, self.failed.copy(), self.info(terms)
+        self.trace[self._rows, np.minimum(self.steps, TRACE_CAPACITY)] = hip
+        return self._term_views, self._terms[:, len(REWARD_TERMS)], self.failed.copy()
 
     # ------------------------------------------------------------------------------------------------------------
     def observation(self) -> np.ndarray:
         """(n, n_obs) float32 observations."""
-        y, lay = self.state.y, self.state.layers[:, 0]
-        j = self.joints
-        fl, ex = self.flexor, self.extensor
-        period = np.where(np.isfinite(self.task.period_est), self.task.period_est, 0.0)
-        phys = np.concatenate(
-            [
-                y[:, j], y[:, [9 + j[0], 9 + j[1], 9 + j[2]]], y[:, 50:54], lay[:, 0:4],
-                y[:, [34 + fl, 34 + ex]], y[:, [18 + fl, 18 + ex]], self.state.forces[:, [fl, ex]] / self.fmax,
-                self.task.target, period[:, None], self.task.amp_est[:, None], self.prev_action,
-            ],
-            axis=1,
+        obs = np.empty((self.n, len(spec.OBSERVATIONS)), dtype=np.float32)
+        t = self.task
+        spec.gather_observation(
+            self.state.y, self._obs_yidx, self.state.layers, self.state.forces, self._driven, self.fmax, t.target,
+            t.period_est, t.amp_est, self.prev_action, obs,
         )  # fmt: skip
-        return spec.normalise_observation(phys)
+        return obs
 
     def info(self, terms: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
         """Per-row info arrays (physical units)."""
@@ -202,10 +215,39 @@ class HipSwingEngine:
         }
         if terms is not None:
             for k in REWARD_TERMS:
-                info[k] = terms[k]
+                info[k] = terms[k].copy()
         for imp in self.impairments:
             for k, v in imp.state_info().items():
                 info[k] = np.asarray(v).copy()
+        return info
+
+    def info_row(self, row: int, terms: dict[str, np.ndarray] | None = None) -> dict[str, Any]:
+        """:meth:`info` of one row, as Python floats (and (4,) arrays for the commands): the single env's info."""
+        st, task = self.state, self.task
+        y = st.y[row]
+        pe = task.period_est[row]
+        info: dict[str, Any] = dict(
+            zip(
+                _INFO_SCALARS,
+                (
+                    st.t[row], y[self.joints[0]], y[self.joints[1]], y[self.joints[2]], st.u[row, self.flexor],
+                    st.u[row, self.extensor], task.target[row, 0], task.target[row, 1],
+                    pe if math.isfinite(pe) else 0.0, task.amp_est[row],
+                ),
+                strict=True,
+            )
+        )  # fmt: skip
+        for k, v in info.items():
+            info[k] = float(v)
+        info["command"] = self.agent_command[row].copy()
+        info["effective_command"] = self.command[row, 0, :].copy()
+        if terms is not None:
+            for k in REWARD_TERMS:
+                info[k] = float(terms[k][row])
+        for imp in self.impairments:
+            for k, v in imp.state_info().items():
+                val = np.asarray(v)[row]
+                info[k] = val.copy() if isinstance(val, np.ndarray) else val.item()
         return info
 
     def episode_metrics(self, row: int) -> dict[str, float]:

@@ -20,14 +20,6 @@ def _failure(time_s: float) -> str:
     return f"non-finite state at t = {time_s:.4f} s (integrator diverged)"
 
 
-def _scalar_info(info: dict[str, np.ndarray], row: int) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in info.items():
-        val = v[row]
-        out[k] = val.copy() if isinstance(val, np.ndarray) else (val.item() if isinstance(val, np.generic) else val)
-    return out
-
-
 class HipSwingEnv(gym.Env):
     r"""The seed paper's neuro-musculoskeletal hip swing, with the agent as the upper (basal-ganglia/MLR) controller.
 
@@ -151,14 +143,14 @@ class HipSwingEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         self._engine.reset_rows(np.array([0]), [self.np_random])
-        return self._engine.observation()[0], _scalar_info(self._engine.info(), 0)
+        return self._engine.observation()[0], self._engine.info_row(0)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (4,):
             raise ValueError(f"action: expected shape (4,), got {a.shape}")
-        _, reward, terminated, info = self._engine.step(a[None, :])  # validates finiteness
-        info = _scalar_info(info, 0)
+        terms, reward, terminated = self._engine.advance(a[None, :])  # validates finiteness
+        info = self._engine.info_row(0, terms)
         done = bool(terminated[0])
         if done:
             info["failure"] = _failure(info["time"])
@@ -268,7 +260,8 @@ class HipSwingVectorEnv(VectorEnv):
             raise gym.error.ResetNeeded("call reset() before step()")
         actions = np.asarray(actions, dtype=np.float64)
         eng = self._engine
-        _, reward, terminated, info = eng.step(actions)
+        terms, reward, terminated, info = eng.step(actions)
+        reward = reward.copy()
         truncated = np.zeros(self.num_envs, dtype=bool)
         if self.max_episode_steps is not None:
             truncated = (eng.steps >= self.max_episode_steps) & ~terminated
@@ -279,7 +272,7 @@ class HipSwingVectorEnv(VectorEnv):
             final_obs = np.empty(self.num_envs, dtype=object)
             final_info = np.empty(self.num_envs, dtype=object)
             for i in rows:
-                fi = _scalar_info(info, i)
+                fi = eng.info_row(i, terms)
                 if terminated[i]:
                     fi["failure"] = _failure(fi["time"])
                 fi.update({f"clinical_{k}": v for k, v in eng.episode_metrics(i).items()})
@@ -294,7 +287,7 @@ class HipSwingVectorEnv(VectorEnv):
             info["_final_obs"] = done.copy()
             info["final_info"] = final_info
             info["_final_info"] = done.copy()
-        return obs, reward.astype(np.float64), terminated, truncated, info
+        return obs, reward, terminated, truncated, info
 
     def close_extras(self, **kwargs: Any) -> None:
         pass

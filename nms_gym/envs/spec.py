@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 from gymnasium import spaces
 
@@ -37,10 +38,14 @@ def action_space() -> spaces.Box:
     return spaces.Box(-1.0, 1.0, (len(ACTIONS),), np.float32)
 
 
-def to_physical(action: np.ndarray) -> np.ndarray:
-    """Affine map of normalised actions (..., 4) in [-1, 1] (clipped) to physical commands (..., 4)."""
-    a = np.clip(action, -1.0, 1.0)
-    return ACTION_LOW + (a + 1.0) * 0.5 * (ACTION_HIGH - ACTION_LOW)
+_ACTION_HALF_RANGE = 0.5 * (ACTION_HIGH - ACTION_LOW)
+
+
+def to_physical(action: np.ndarray, clipped: bool = False) -> np.ndarray:
+    """Affine map of normalised actions (..., 4) in [-1, 1] (clipped to it, unless the caller says they already
+    are: ``clipped=True``) to physical commands (..., 4)."""
+    a = np.asarray(action) if clipped else np.clip(action, -1.0, 1.0)
+    return ACTION_LOW + (a + 1.0) * _ACTION_HALF_RANGE
 
 
 def to_normalised(command: np.ndarray) -> np.ndarray:
@@ -91,6 +96,9 @@ OBSERVATIONS: tuple[ObsEntry, ...] = (
 OBS_SCALE = np.array([o.scale for o in OBSERVATIONS])
 OBS_LOW = np.array([o.low for o in OBSERVATIONS], dtype=np.float32)
 OBS_HIGH = np.array([o.high for o in OBSERVATIONS], dtype=np.float32)
+_OBS_SCALE = OBS_SCALE.copy()  # frozen copies for the compiled normalisation (float64)
+_OBS_LOW = OBS_LOW.astype(np.float64)
+_OBS_HIGH = OBS_HIGH.astype(np.float64)
 
 
 def observation_space() -> spaces.Box:
@@ -101,6 +109,37 @@ def observation_space() -> spaces.Box:
 def normalise_observation(physical: np.ndarray) -> np.ndarray:
     """(..., n_obs) physical quantities (in the units above) → float32 observation within the bounds."""
     return np.clip(physical / OBS_SCALE, OBS_LOW, OBS_HIGH).astype(np.float32)
+
+
+@nb.njit(cache=True)
+def gather_observation(y, yidx, layers, forces, fidx, fmax, target, period_est, amp_est, prev_action, out):
+    """Observation rows (n, n_obs), in ``OBSERVATIONS`` order, normalised into the float32 array ``out``.
+
+    From the engine's state: ``y[:, yidx[0:10]]`` (driven-leg angles and speeds, RG states), ``layers[:, 0, 0:4]``
+    (PF and MN outputs of the first CPG), ``y[:, yidx[10:14]]`` (activations and CE lengths of the driven
+    muscles), ``forces[:, fidx] / fmax`` (forces / Fmax), the task's ``target`` (n, 2), ``period_est`` (NaN while
+    unknown: observed as 0), ``amp_est`` and ``prev_action`` (n, 4). The same numbers as
+    :func:`normalise_observation` of those quantities."""
+    n = y.shape[0]
+    row = np.empty(len(_OBS_SCALE))
+    for i in range(n):
+        for k in range(10):
+            row[k] = y[i, yidx[k]]
+        for k in range(4):
+            row[10 + k] = layers[i, 0, k]
+        for k in range(4):
+            row[14 + k] = y[i, yidx[10 + k]]
+        row[18] = forces[i, fidx[0]] / fmax[0]
+        row[19] = forces[i, fidx[1]] / fmax[1]
+        row[20] = target[i, 0]
+        row[21] = target[i, 1]
+        row[22] = period_est[i] if np.isfinite(period_est[i]) else 0.0
+        row[23] = amp_est[i]
+        for k in range(4):
+            row[24 + k] = prev_action[i, k]
+        for k in range(len(_OBS_SCALE)):
+            v = row[k] / _OBS_SCALE[k]
+            out[i, k] = np.float32(min(max(v, _OBS_LOW[k]), _OBS_HIGH[k]))
 
 
 def markdown_tables() -> str:

@@ -86,11 +86,16 @@ def loop_run(
     Outputs at the final state: ``U[e]`` excitations, ``LAY[e]`` layer outputs, ``FORCE[e]`` muscle forces (N).
     ``STATUS[e]`` is set to 0, or to 1 + the substep index at which the state became non-finite (the env's
     state is then left at the last finite value and not advanced further). CMD and PC must be C-contiguous.
+
+    Returns -1, or (advancing nothing) the first env whose sensory delay is outside [0, L_hist).
     """
     n = Y.shape[0]
     ny = Y.shape[1]
     ncpg = jdof.shape[0]
     hl = HIST.shape[2]
+    for e in range(n):
+        if DELAY[e] < 0 or DELAY[e] >= hl:
+            return e
     cmd = CMD.reshape(-1)
     cl = CMD.shape[2]
     pc = PC.reshape(-1)
@@ -149,3 +154,4 @@ def loop_run(
                    ws)  # fmt: skip
         for i in range(16):
             FORCE[e, i] = out[0, O_FORCE + i]
+    return -1

@@ -136,17 +136,17 @@ class ClosedLoop:
         Raises:
             ValueError: a sensory delay outside [0, HIST_LEN) substeps (the delay line would wrap around).
         """
-        d = mods.sensor_delay
-        if d.size and (d.min() < 0 or d.max() >= HIST_LEN):
-            raise ValueError(
-                f"sensor_delay: expected 0..{HIST_LEN - 1} substeps ({(HIST_LEN - 1) * self.h:g} s), got {d.max()}"
-            )
-        K.loop_run(
+        bad = K.loop_run(
             state.y, state.t, self.h, nsub, np.ascontiguousarray(packed_commands), self.body.packed, self.pc,
             self.jdof, self.wmap,
             mods.mn_gain, mods.u_tonic, mods.tremor_amp, mods.tremor_freq, mods.tremor_phase, mods.sensor_delay,
             state.hist, state.hpos, state.u, state.layers, state.forces, state.status,
         )  # fmt: skip
+        if bad >= 0:
+            raise ValueError(
+                f"sensor_delay: expected 0..{HIST_LEN - 1} substeps ({(HIST_LEN - 1) * self.h:g} s), "
+                f"got {mods.sensor_delay[bad]} (env {bad}); nothing was advanced"
+            )
 
     # ------------------------------------------------------------------------------------------------------------
     def simulate(
