@@ -116,6 +116,21 @@ PT_SEGS = np.array(
     dtype=np.int64,
 )
 PT_NDOF = np.array([3, 4, 5, 6, 4, 5, 6, 2, 4, 5, 6, 6, 4, 5, 6, 6], dtype=np.int64)
+
+
+def _joint_only(table: np.ndarray) -> np.ndarray:
+    """``table`` without the trunk DOFs 0..2 (held trunk: they have no rows), -1 padded at the end."""
+    out = np.full_like(table, -1)
+    for r, row in enumerate(table):
+        kept = [j for j in row if j >= 3]
+        out[r, : len(kept)] = kept
+    return out
+
+
+# The same tables for the held trunk, where only the six joint DOFs move (segment angles still use CHAIN).
+CHAIN_H = _joint_only(CHAIN)
+PT_DOFS_H = _joint_only(PT_DOFS)
+PT_NDOF_H = (PT_DOFS_H >= 0).sum(axis=1).astype(np.int64)
 CONTACT_POINTS = np.array([0, 7, 8, 9, 12, 13, 10, 11, 14, 15], dtype=np.int64)  # safety points, then heel/toe
 STICK_POINTS = np.array([0, 7, 8, 9, 10, 11, 12, 13, 14, 15], dtype=np.int64)
 
@@ -287,6 +302,9 @@ def dyn_core(X, ix, U, iu, MM, im, has_M, P, OUT, io, jd, want_jd, ws):
         ws[W_DPHI + k] = dp
         ws[W_CS + k] = math.cos(ph)
         ws[W_SN + k] = math.sin(ph)
+    chain = CHAIN_H if fixed else CHAIN  # the DOFs (rows of M and Q) each segment angle moves
+    pdofs = PT_DOFS_H if fixed else PT_DOFS
+    pndof = PT_NDOF_H if fixed else PT_NDOF
     for p in range(NPOINTS):
         jx = W_J + 18 * p  # row "x" of this point's Jacobian; row "y" is jx + 9
         px = ws[W_Q]
@@ -295,8 +313,8 @@ def dyn_core(X, ix, U, iu, MM, im, has_M, P, OUT, io, jd, want_jd, ws):
         vy = ws[W_QD + 1]
         ax = 0.0
         ay = 0.0
-        for c in range(PT_NDOF[p]):
-            j = PT_DOFS[p, c]
+        for c in range(pndof[p]):
+            j = pdofs[p, c]
             ws[jx + j] = 0.0
             ws[jx + 9 + j] = 0.0
         ws[jx] = 1.0
@@ -314,10 +332,11 @@ def dyn_core(X, ix, U, iu, MM, im, has_M, P, OUT, io, jd, want_jd, ws):
             px += rx
             py += ry
             for cc in range(4):
-                j = CHAIN[k, cc]
-                if j >= 0:
-                    ws[jx + j] -= ry
-                    ws[jx + 9 + j] += rx
+                j = chain[k, cc]
+                if j < 0:
+                    break
+                ws[jx + j] -= ry
+                ws[jx + 9 + j] += rx
             dp = ws[W_DPHI + k]
             vx -= ry * dp
             vy += rx * dp
@@ -344,8 +363,8 @@ def dyn_core(X, ix, U, iu, MM, im, has_M, P, OUT, io, jd, want_jd, ws):
         fx = -m * ws[W_ACC + 2 * i]
         fy = -m * g - m * ws[W_ACC + 2 * i + 1]
         jx = W_J + 18 * i
-        for c in range(PT_NDOF[i]):
-            j = PT_DOFS[i, c]
+        for c in range(pndof[i]):
+            j = pdofs[i, c]
             ws[W_GQ + j] += ws[jx + j] * fx + ws[jx + 9 + j] * fy
     for grf_i in range(6):
         OUT[io, O_GRF + grf_i] = 0.0
@@ -361,15 +380,15 @@ def dyn_core(X, ix, U, iu, MM, im, has_M, P, OUT, io, jd, want_jd, ws):
         fy = (ck * d * d * d - clin * y) * (1.0 - cc_ * ws[W_VEL + 2 * p + 1])
         fx = -mu * fy * (2.0 / (1.0 + math.exp(ws[W_VEL + 2 * p] * iv0)) - 1.0)
         jx = W_J + 18 * p
-        for c in range(PT_NDOF[p]):
-            j = PT_DOFS[p, c]
+        for c in range(pndof[p]):
+            j = pdofs[p, c]
             ws[W_GQ + j] += ws[jx + j] * fx + ws[jx + 9 + j] * fy
         if ci >= 6:
             side = 0 if ci < 8 else 3
             OUT[io, O_GRF + side] += fx
             OUT[io, O_GRF + side + 1] += fy
             OUT[io, O_GRF + side + 2] += ws[W_POS + 2 * p] * fy - y * fx
-    if has_M:
+    if has_M and not fixed:  # (held trunk: the trunk rows are not solved)
         for c in range(PT_NDOF[0]):  # M1, M2 act at the trunk CM
             j = PT_DOFS[0, c]
             ws[W_GQ + j] += ws[W_J + j] * MM[im, 0] + ws[W_J + 9 + j] * MM[im, 1]
@@ -385,29 +404,21 @@ def dyn_core(X, ix, U, iu, MM, im, has_M, P, OUT, io, jd, want_jd, ws):
     for i in range(NSEG):
         m = P[S_MASS + i]
         inertia = P[S_INER + i]
-        nd = PT_NDOF[i]
         jx = W_J + 18 * i
-        for r in range(nd):
-            jr = PT_DOFS[i, r]
-            if jr < j0:
-                continue
+        for r in range(pndof[i]):
+            jr = pdofs[i, r]
             ar = W_A + n * (jr - j0) - j0
             jxr = ws[jx + jr]
             jyr = ws[jx + 9 + jr]
             for c in range(r + 1):
-                jc = PT_DOFS[i, c]
-                if jc < j0:
-                    continue
+                jc = pdofs[i, c]
                 ws[ar + jc] += m * (jxr * ws[jx + jc] + jyr * ws[jx + 9 + jc])
         for c1 in range(4):  # rotational inertia: s_i s_i^T over the chain of body i
-            jr = CHAIN[i, c1]
-            if jr < j0:
-                continue
-            for c2 in range(4):
-                jc = CHAIN[i, c2]
-                if jc < j0 or jc > jr:
-                    continue
-                ws[W_A + n * (jr - j0) + jc - j0] += inertia
+            jr = chain[i, c1]
+            if jr < 0:
+                break
+            for c2 in range(c1 + 1):  # chains are ascending: jc <= jr
+                ws[W_A + n * (jr - j0) + chain[i, c2] - j0] += inertia
     # Cholesky (lower) in place, then forward/back substitution
     for c in range(n):
         rc = W_A + n * c
@@ -442,13 +453,18 @@ def dyn_core(X, ix, U, iu, MM, im, has_M, P, OUT, io, jd, want_jd, ws):
     return 0
 
 
+# The same function compiled inline into its callers (the batched loop and the closed loop): a call of dyn_core
+# passes some fifty scalars (every array argument is a struct) and costs ~0.1 us, 8 % of an evaluation.
+dyn_core_inline = nb.njit(cache=True, error_model="numpy", inline="always")(dyn_core.py_func)
+
+
 @nb.njit(cache=True, error_model="numpy")
 def dyn_batch(X, U, MM, has_M, P, OUT, jd, want_jd):
     """Run :func:`dyn_core` over rows (``jd``: scratch, used only if ``want_jd``). Returns -1, or the first row
     whose input is non-finite."""
     ws = np.empty(NWORK)
     for n in range(X.shape[0]):
-        if dyn_core(X, n, U, n, MM, n if has_M else 0, has_M, P, OUT, n, jd, want_jd, ws) != 0:
+        if dyn_core_inline(X, n, U, n, MM, n if has_M else 0, has_M, P, OUT, n, jd, want_jd, ws) != 0:
             return n
     return -1
 

@@ -13,7 +13,7 @@ import math
 import numba as nb
 import numpy as np
 
-from ..body._kernels import NOUT, NWORK, O_FORCE, dyn_core, ros2_solve_body, row_finite
+from ..body._kernels import NOUT, NWORK, O_FORCE, dyn_core_inline, ros2_solve_body, row_finite
 from ..neural.cpg import kick_currents, mlr_values, mn_output, pf_output, rg_rates, sn_output
 from ..neural.params import P_SN_ALPHA_E, P_SN_ALPHA_F, P_SN_THETA_E, P_SN_THETA_F
 
@@ -22,7 +22,7 @@ NCS = 4  # states per CPG
 NLAY = 6  # recorded layer outputs per CPG: PF_F, PF_E, MN_F, MN_E, SN_F, SN_E
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def loop_deriv(Ys, iy, t, e, CMD, cl, PB, PC, npc, jdof, wmap, mods, hold, use_hold, DY, jd, want_jd, U, LAY, OUT, ws):
     """Derivative ``DY[0]`` of env ``e``'s combined state ``Ys[iy]`` at time ``t``; also fills its excitations
     ``U[e]``, layer outputs ``LAY[e]`` and the body outputs ``OUT[0]``.
@@ -69,7 +69,7 @@ def loop_deriv(Ys, iy, t, e, CMD, cl, PB, PC, npc, jdof, wmap, mods, hold, use_h
         if tamp[e, i] != 0.0:
             v += tamp[e, i] * math.sin(tw + tphase[e, i])
         U[e, i] = min(max(v, 0.0), 1.0)
-    st = dyn_core(Ys, iy, U, e, U, e, False, PB, OUT, 0, jd, want_jd, ws)
+    st = dyn_core_inline(Ys, iy, U, e, U, e, False, PB, OUT, 0, jd, want_jd, ws)
     for i in range(NB):
         DY[0, i] = OUT[0, i]
     return st
@@ -116,25 +116,33 @@ def loop_run(
         use_hold = d > 0
         for c in range(ncpg):  # the delayed angles as of now (also used when nsub = 0)
             hold[c] = HIST[e, c, (HPOS[e] - d + hl) % hl]
-        for s in range(nsub):
-            t = T[e]
-            for c in range(ncpg):  # sensory history (delay line), sampled at the substep start
-                HIST[e, c, HPOS[e]] = Y[e, jdof[c]]
-                hold[c] = HIST[e, c, (HPOS[e] - d + hl) % hl]
-            HPOS[e] = (HPOS[e] + 1) % hl
-            for i in range(ny):
-                yprev[i] = Y[e, i]
-            st = loop_deriv(Y, e, t, e, cmd, cl, PB, pc, npc, jdof, wmap, mods, hold, use_hold, F, jd, True, U, LAY,
-                            out, ws)  # fmt: skip
-            if st == 0:
+        # Evaluations 2s and 2s + 1 are the two ROS2 stages of substep s; evaluation 2 nsub gives the outputs at
+        # the final state (its derivative is discarded). One call site, so that the inlined model is compiled once.
+        last = 2 * nsub
+        t = T[e]
+        k = 0
+        while k <= last:
+            second = k % 2 == 1
+            if not second and k < last:  # start of substep k // 2
+                t = T[e]
+                for c in range(ncpg):  # sensory history (delay line), sampled at the substep start
+                    HIST[e, c, HPOS[e]] = Y[e, jdof[c]]
+                    hold[c] = HIST[e, c, (HPOS[e] - d + hl) % hl]
+                HPOS[e] = (HPOS[e] + 1) % hl
+                for i in range(ny):
+                    yprev[i] = Y[e, i]
+            src = Y2 if second else Y
+            st = loop_deriv(src, 0 if second else e, t + h if second else T[e], e, cmd, cl, PB, pc, npc, jdof, wmap,
+                            mods, hold, use_hold, F, jd, k < last and not second, U, LAY, out, ws)  # fmt: skip
+            if k == last:
+                break
+            if st == 0 and not second:
                 ros2_solve_body(F, 0, K1, 0, jd, PB, h)
                 for i in range(NB, ny):
                     K1[0, i] = F[0, i]
                 for i in range(ny):
                     Y2[0, i] = Y[e, i] + h * K1[0, i]
-                st = loop_deriv(Y2, 0, t + h, e, cmd, cl, PB, pc, npc, jdof, wmap, mods, hold, use_hold, F, jd, False,
-                                U, LAY, out, ws)  # fmt: skip
-            if st == 0:
+            elif st == 0:
                 for i in range(ny):
                     R[0, i] = F[0, i] - 2.0 * K1[0, i]
                 ros2_solve_body(R, 0, Y2, 0, jd, PB, h)
@@ -143,15 +151,14 @@ def loop_run(
                 for i in range(ny):
                     Y[e, i] += h * (1.5 * K1[0, i] + 0.5 * Y2[0, i])
                 T[e] = t + h
-            if st != 0 or not row_finite(Y, e, ny):
+            if st != 0 or (second and not row_finite(Y, e, ny)):
                 for i in range(ny):
                     Y[e, i] = yprev[i]
                 T[e] = t
-                STATUS[e] = 1 + s
-                break
-        # outputs at the final state (one more evaluation; its derivative is discarded)
-        loop_deriv(Y, e, T[e], e, cmd, cl, PB, pc, npc, jdof, wmap, mods, hold, use_hold, F, jd, False, U, LAY, out,
-                   ws)  # fmt: skip
+                STATUS[e] = 1 + k // 2
+                k = last  # the outputs at the last finite state
+                continue
+            k += 1
         for i in range(16):
             FORCE[e, i] = out[0, O_FORCE + i]
     return -1
