@@ -110,6 +110,7 @@ class SwingTrackingTask:
         self.target_next = np.zeros((n, 2))  # after the change
         self.change_time = np.full(n, np.inf)
         self._w = self.weights()
+        self._alpha = self.dt / max(params.mean_tau, self.dt)  # running-mean update factor per control step
 
     def reset_rows(self, rows: np.ndarray, rngs: list[np.random.Generator], hip: np.ndarray) -> None:
         """Draw new targets for ``rows`` (one generator per row, in order) and clear their estimates."""
@@ -133,9 +134,8 @@ class SwingTrackingTask:
 
     def update(self, t: np.ndarray, hip: np.ndarray) -> None:
         """Advance the estimates with the hip angle ``hip`` (rad) sampled at episode time ``t`` (s)."""
-        alpha = self.dt / max(self.params.mean_tau, self.dt)
         _update_estimates(
-            t, hip, self.dt, alpha, self.hist, self.pos, self.filled, self.mean, self.prev, self.last_cross,
+            t, hip, self.dt, self._alpha, self.hist, self.pos, self.filled, self.mean, self.prev, self.last_cross,
             self.period_est, self.amp_est, self.target, self.target_next, self.change_time,
         )  # fmt: skip
 
@@ -143,6 +143,17 @@ class SwingTrackingTask:
         """The reward weights in ``REWARD_TERMS`` order."""
         p = self.params
         return np.array([p.w_period, p.w_amplitude, p.w_effort, p.w_smooth])
+
+    def step_into(
+        self, t: np.ndarray, hip: np.ndarray, U: np.ndarray, driven: np.ndarray, action: np.ndarray,
+        prev_action: np.ndarray, out: np.ndarray,
+    ) -> None:  # fmt: skip
+        """:meth:`update` with the hip angle, then :meth:`reward_into`: one compiled call per control step."""
+        _update_estimates(
+            t, hip, self.dt, self._alpha, self.hist, self.pos, self.filled, self.mean, self.prev, self.last_cross,
+            self.period_est, self.amp_est, self.target, self.target_next, self.change_time,
+        )  # fmt: skip
+        _reward_terms(self.period_est, self.amp_est, self.target, U, driven, action, prev_action, self._w, out)
 
     def reward_into(
         self, U: np.ndarray, driven: np.ndarray, action: np.ndarray, prev_action: np.ndarray, out: np.ndarray

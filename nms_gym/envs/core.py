@@ -163,11 +163,10 @@ class HipSwingEngine:
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (self.n, len(spec.ACTIONS)):
             raise ValueError(f"action: expected shape {(self.n, len(spec.ACTIONS))}, got {action.shape}")
-        if not np.isfinite(action).all():
+        if spec.clip_and_map(action, self._action, self.agent_command) >= 0:
             bad = np.argwhere(~np.isfinite(action))
             raise ValueError(f"action: non-finite values at {bad.tolist()} (expected finite numbers in [-1, 1])")
-        action = np.clip(action, -1.0, 1.0, out=self._action)
-        self.agent_command[:] = spec.to_physical(action, clipped=True)
+        action = self._action
         self.command[:] = self.agent_command[:, None, :]
         if self.impairments:
             self.mods.reset()
@@ -178,8 +177,7 @@ class HipSwingEngine:
         self.loop.advance(self.state, self.cmd, self.mods, self.nsub)
         np.greater(self.state.status, 0, out=self.failed)
         hip = self.state.y[:, self.joints[0]]
-        self.task.update(self.state.t, hip)
-        self.task.reward_into(self.state.u, self._driven, action, self.prev_action, self._terms)
+        self.task.step_into(self.state.t, hip, self.state.u, self._driven, action, self.prev_action, self._terms)
         self.prev_action[:] = action
         self.steps += 1
         self.trace[self._rows, np.minimum(self.steps, TRACE_CAPACITY)] = hip

@@ -39,6 +39,7 @@ def action_space() -> spaces.Box:
 
 
 _ACTION_HALF_RANGE = 0.5 * (ACTION_HIGH - ACTION_LOW)
+_ACTION_LOW = ACTION_LOW.copy()  # frozen copy for the compiled path
 
 
 def to_physical(action: np.ndarray, clipped: bool = False) -> np.ndarray:
@@ -51,6 +52,24 @@ def to_physical(action: np.ndarray, clipped: bool = False) -> np.ndarray:
 def to_normalised(command: np.ndarray) -> np.ndarray:
     """Inverse of :func:`to_physical` (no clipping)."""
     return 2.0 * (np.asarray(command) - ACTION_LOW) / (ACTION_HIGH - ACTION_LOW) - 1.0
+
+
+@nb.njit(cache=True)
+def clip_and_map(action: np.ndarray, clipped: np.ndarray, physical: np.ndarray) -> int:
+    """The env's per-step action path for (n, 4) float64 rows: ``clipped`` = action clipped to [-1, 1] and
+    ``physical`` = :func:`to_physical` of it, in place. Returns -1, or the first row holding a non-finite
+    action (then nothing is written)."""
+    n, m = action.shape
+    for i in range(n):
+        for j in range(m):
+            if not np.isfinite(action[i, j]):
+                return i
+    for i in range(n):
+        for j in range(m):
+            a = min(max(action[i, j], -1.0), 1.0)
+            clipped[i, j] = a
+            physical[i, j] = _ACTION_LOW[j] + (a + 1.0) * _ACTION_HALF_RANGE[j]
+    return -1
 
 
 @dataclass(frozen=True)
