@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from importlib import resources
 from typing import Any, ClassVar, Literal
 
+import numba as nb
 import numpy as np
 
 from .._config import ConfigError, from_mapping, read_toml
@@ -303,13 +304,37 @@ def add_tremor(
     these muscles, the new source becomes the env's tremor oscillator (its frequency and phases are written).
     """
     amp = np.asarray(amp, dtype=np.float64)
-    muscles = list(flexors + extensors)
-    existing = mods.tremor_amp[:, muscles].max(axis=1)
-    take = (amp > 0.0) & (amp > existing)
-    if np.any(take):
-        ph = np.broadcast_to(np.asarray(phase, dtype=np.float64), amp.shape)[take]
-        mods.tremor_freq[take] = np.broadcast_to(freq, amp.shape)[take]
-        rows = np.flatnonzero(take)
-        mods.tremor_phase[np.ix_(rows, list(flexors))] = ph[:, None]
-        mods.tremor_phase[np.ix_(rows, list(extensors))] = ph[:, None] + np.pi
-    mods.tremor_amp[:, muscles] += amp[:, None]
+    freq = np.broadcast_to(np.asarray(freq, dtype=np.float64), amp.shape)
+    phase = np.broadcast_to(np.asarray(phase, dtype=np.float64), amp.shape)
+    _add_tremor_rows(
+        mods.tremor_amp, mods.tremor_freq, mods.tremor_phase, amp, freq, phase, _index_array(flexors),
+        _index_array(extensors),
+    )  # fmt: skip
+
+
+@functools.cache
+def _index_array(muscles: tuple[int, ...]) -> np.ndarray:
+    """The muscle indices as a (cached, read-only) int64 array, for fancy indexing without a list conversion."""
+    arr = np.array(muscles, dtype=np.int64)
+    arr.setflags(write=False)
+    return arr
+
+
+@nb.njit(cache=True)
+def _add_tremor_rows(tamp, tfreq, tphase, amp, freq, phase, flexors, extensors):
+    for i in range(amp.shape[0]):
+        existing = -np.inf
+        for m in flexors:
+            existing = max(existing, tamp[i, m])
+        for m in extensors:
+            existing = max(existing, tamp[i, m])
+        if amp[i] > 0.0 and amp[i] > existing:
+            tfreq[i] = freq[i]
+            for m in flexors:
+                tphase[i, m] = phase[i]
+            for m in extensors:
+                tphase[i, m] = phase[i] + np.pi
+        for m in flexors:
+            tamp[i, m] += amp[i]
+        for m in extensors:
+            tamp[i, m] += amp[i]

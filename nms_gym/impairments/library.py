@@ -33,6 +33,7 @@ from .base import (
     CMD_SIGMA_S,
     SIGMA_S_FREQ_EXPONENT,
     Impairment,
+    _index_array,
     add_tremor,
     clip_sigma_s,
     nominal_frequency_hz,
@@ -154,7 +155,7 @@ class Hypokinesia(Impairment):
         m = self.magnitudes
         command[:, :, CMD_ALPHA_MLR] *= m.alpha_factor
         command[:, :, CMD_I_INJ] *= 1.0 - m.i_inj_reduction
-        mods.mn_gain[:, list(self._tgt().driven)] *= m.mn_gain
+        mods.mn_gain[:, _index_array(self._tgt().driven)] *= m.mn_gain
 
 
 # ======================================================================================================================
@@ -192,7 +193,7 @@ class Rigidity(Impairment):
         return params.override(changes)
 
     def _apply(self, t: np.ndarray, command: np.ndarray, mods: LoopModifiers, activity: np.ndarray) -> None:
-        mods.u_tonic[:, list(self._tgt().driven)] += self.magnitudes.tonic
+        mods.u_tonic[:, _index_array(self._tgt().driven)] += self.magnitudes.tonic
 
 
 # ======================================================================================================================
@@ -263,7 +264,7 @@ class Tremor(Impairment):
         self._jit = self._ou.step(self._jit, self._rows)
 
     def state_info(self) -> dict[str, np.ndarray]:
-        return {"tremor_freq_hz": np.nan_to_num(self._freq.copy(), nan=0.0), "tremor_amp": self._amp.copy()}
+        return {"tremor_freq_hz": np.where(np.isfinite(self._freq), self._freq, 0.0), "tremor_amp": self._amp.copy()}
 
 
 # ======================================================================================================================
