@@ -10,13 +10,13 @@ Run from the repository root::
 Sections (targets from the issue in brackets, each printed with PASS/MISS):
 
 1. every registered id in ``nms_gym.ENV_VARIANTS``: ``gymnasium.make(id)`` steps/s with random actions (reset when
-   an episode ends) and real-time factor = steps/s x control_dt;
+   an episode ends) and real-time factor = steps/s x control_dt, medians of interleaved rounds (with 3);
 2. the native batched env (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``): env-steps/s at
    N = 1, 64, 1024 [>= 50 000 env-steps/s per core], at the default 1 ms substep and at 2 ms and 5 ms, the split of
    the per-env-step cost into the compiled closed loop (``engine.loop.advance``) and the rest (Python), the
    amortised cost of resetting every row, and the accuracy that coarser substeps give up;
 3. with ``mujoco`` installed (``pip install 'nms_gym[bench]'``): Gymnasium's ``Walker2d-v5`` steps/s and real-time
-   factor in the same run, and the ratio of HipSwing-v0's real-time factor to Walker2d-v5's [>= 3x].
+   factor in the same rounds as 1, and the ratio of HipSwing-v0's real-time factor to Walker2d-v5's [>= 3x].
 
 Timing is never part of the tests; see benchmarks/README.md.
 """
@@ -45,6 +45,8 @@ from nms_gym.envs.core import NEUTRAL_COMMAND
 BASE_ID = "nms_gym/HipSwing-v0"
 TARGET_VEC_PER_CORE = 50_000  # env-steps/s per core [issue]
 TARGET_WALKER_RATIO = 3.0  # HipSwing-v0 RTF / Walker2d-v5 RTF [issue]
+WALKER_ID = "Walker2d-v5"
+SINGLE_ROUNDS = 5  # interleaved rounds of the single-env measurements (medians reported)
 SUBSTEPS = (None, 0.002, 0.005)  # None = the loop file's default (1 ms)
 
 
@@ -74,28 +76,47 @@ def run_single(env: gym.Env, steps: int, warmup: int, seed: int = 0) -> dict:
             "resets": resets, "cpu_over_wall": cpu / wall}  # fmt: skip
 
 
-def bench_single_envs(quick: bool) -> dict:
+def _median_of(runs: list[dict]) -> dict:
+    """The run with the median steps/s, plus the spread over all runs."""
+    order = sorted(runs, key=lambda r: r["steps_per_s"])
+    med = dict(order[len(order) // 2])
+    med["rounds"] = len(runs)
+    med["steps_per_s_range"] = [order[0]["steps_per_s"], order[-1]["steps_per_s"]]
+    med["all_steps_per_s"] = [r["steps_per_s"] for r in runs]
+    return med
+
+
+def bench_single_envs(quick: bool) -> tuple[dict, dict | None]:
+    """Every registered id and (with mujoco) Walker2d-v5, measured in interleaved rounds (2 with ``--quick``) so
+    that a slow phase of a shared machine hits all of them alike; the median round per id."""
     steps, warmup = (300, 20) if quick else (2000, 100)
-    out = {}
-    for env_id in nms_gym.ENV_VARIANTS:
-        env = gym.make(env_id)
-        out[env_id] = run_single(env, steps, warmup)
-        env.close()
-        r = out[env_id]
-        print(f"    {env_id:34s} {r['steps_per_s']:8.0f} steps/s, {r['rtf']:6.1f}× real time", flush=True)
-    return out
-
-
-def bench_walker(quick: bool) -> dict | None:
+    rounds = 2 if quick else SINGLE_ROUNDS
+    ids = list(nms_gym.ENV_VARIANTS)
     try:
         import mujoco  # noqa: F401
+
+        ids.append(WALKER_ID)
     except ImportError:
-        return None
-    steps, warmup = (300, 20) if quick else (2000, 100)
-    env = gym.make("Walker2d-v5")
-    r = run_single(env, steps, warmup)
-    env.close()
-    return r
+        pass
+    envs = {i: gym.make(i) for i in ids}
+    runs: dict[str, list[dict]] = {i: [] for i in ids}
+    for k in range(rounds):
+        for i in ids:
+            runs[i].append(run_single(envs[i], steps, warmup, seed=k))
+    for env in envs.values():
+        env.close()
+    out = {}
+    for i in ids:
+        out[i] = _median_of(runs[i])
+        r = out[i]
+        lo, hi = r["steps_per_s_range"]
+        print(f"    {i:34s} {r['steps_per_s']:8.0f} steps/s (range {lo:.0f}-{hi:.0f} over {rounds} rounds), "
+              f"{r['rtf']:6.1f}× real time", flush=True)  # fmt: skip
+    walker = out.pop(WALKER_ID, None)
+    if walker is not None:  # the ratio in each round (both measured in it)
+        base = runs[BASE_ID]
+        walker["ratio_per_round"] = [h["rtf"] / w["rtf"] for h, w in zip(base, runs[WALKER_ID], strict=True)]
+    return out, walker
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -202,19 +223,27 @@ def report(R: dict) -> str:
         f"load average {m['loadavg_start']} -> {m['loadavg_end']}{'; --quick' if R['quick'] else ''}"
     )
     L = [head, ""]
-    L += ["Single env (`gymnasium.make(id)`, random actions, reset when done):", "",
+    nr = R["single"][BASE_ID]["rounds"]
+    title = (f"Single env (`gymnasium.make(id)`, random actions, reset when done; median of {nr} interleaved rounds, "
+             "range in brackets):")  # fmt: skip
+    L += [title, "",
           "| env id | steps/s | control dt (s) | real time × |", "|---|---|---|---|"]  # fmt: skip
     for env_id, r in R["single"].items():
-        L.append(f"| `{env_id}` | {r['steps_per_s']:.0f} | {r['dt_s']:g} | {r['rtf']:.1f} |")
+        lo, hi = r["steps_per_s_range"]
+        L.append(f"| `{env_id}` | {r['steps_per_s']:.0f} ({lo:.0f}–{hi:.0f}) | {r['dt_s']:g} | {r['rtf']:.1f} |")
     w = R["walker"]
     if w is None:
         L.append("| `Walker2d-v5` | skipped (pip install 'nms_gym[bench]') | | |")
     else:
-        L.append(f"| `Walker2d-v5` (MuJoCo {m['mujoco']}) | {w['steps_per_s']:.0f} | {w['dt_s']:g} | {w['rtf']:.1f} |")
+        lo, hi = w["steps_per_s_range"]
+        L.append(f"| `Walker2d-v5` (MuJoCo {m['mujoco']}) | {w['steps_per_s']:.0f} ({lo:.0f}–{hi:.0f}) | "
+                 f"{w['dt_s']:g} | {w['rtf']:.1f} |")  # fmt: skip
     L.append("")
     if w is not None:
         ratio = R["single"][BASE_ID]["rtf"] / w["rtf"]
-        L.append(f"HipSwing-v0 / Walker2d-v5 real-time factor (both single env, same run): {ratio:.2f}× "
+        per = w["ratio_per_round"]
+        L.append(f"HipSwing-v0 / Walker2d-v5 real-time factor (both single env, medians of the same rounds): "
+                 f"{ratio:.2f}× (per round {min(per):.2f}–{max(per):.2f}×) "
                  f"[target ≥ {TARGET_WALKER_RATIO:g}×: {verdict(ratio >= TARGET_WALKER_RATIO)}]")  # fmt: skip
         big = R["vec"]["default"][-1]
         L.append(
@@ -280,10 +309,8 @@ def main(argv: list[str] | None = None) -> int:
     mi = R["machine"]
     print("machine:", mi["cpu"], "| python", mi["python"], "| numpy", mi["numpy"], "| numba", mi["numba"],
           "| mujoco", mi["mujoco"], "| load", mi["loadavg_start"], flush=True)  # fmt: skip
-    print("[1] single envs ...", flush=True)
-    R["single"] = bench_single_envs(args.quick)
-    print("[3] Walker2d-v5 (right after the single envs, so that both see the same machine) ...", flush=True)
-    R["walker"] = bench_walker(args.quick)
+    print("[1]+[3] single envs and Walker2d-v5, in interleaved rounds ...", flush=True)
+    R["single"], R["walker"] = bench_single_envs(args.quick)
     if R["walker"] is None:
         print("    Walker2d-v5: skipped (pip install 'nms_gym[bench]')", flush=True)
     else:
