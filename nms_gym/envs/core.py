@@ -13,6 +13,7 @@ import dataclasses
 import math
 from typing import Any
 
+import numba as nb
 import numpy as np
 
 from ..body import layout
@@ -33,6 +34,15 @@ _INFO_SCALARS = (
     "time", "hip_angle", "knee_angle", "ankle_angle", "excitation_flexor", "excitation_extensor", "target_period_s",
     "target_amplitude_rad", "period_estimate_s", "amplitude_estimate_rad",
 )  # fmt: skip
+
+
+@nb.njit(cache=True)
+def _count_and_record(steps: np.ndarray, trace: np.ndarray, hip: np.ndarray) -> None:
+    """steps += 1 and trace[i, min(steps, capacity)] = hip[i] for every row (one compiled call per step)."""
+    cap = trace.shape[1] - 1
+    for i in range(steps.shape[0]):
+        steps[i] += 1
+        trace[i, min(steps[i], cap)] = hip[i]
 
 
 def _is_number(v: Any) -> bool:
@@ -105,7 +115,6 @@ class HipSwingEngine:
         self.trace = np.zeros((n, TRACE_CAPACITY + 1))
         self.failed = np.zeros(n, dtype=bool)
         # per-step buffers and index maps of the compiled observation / reward helpers
-        self._rows = np.arange(n)
         self._action = np.zeros((n, len(spec.ACTIONS)))
         self._terms = np.zeros((n, len(REWARD_TERMS) + 1))  # the terms, then their sum (the reward)
         self._term_views = {k: self._terms[:, j] for j, k in enumerate(REWARD_TERMS)}
@@ -179,8 +188,7 @@ class HipSwingEngine:
         hip = self.state.y[:, self.joints[0]]
         self.task.step_into(self.state.t, hip, self.state.u, self._driven, action, self.prev_action, self._terms)
         self.prev_action[:] = action
-        self.steps += 1
-        self.trace[self._rows, np.minimum(self.steps, TRACE_CAPACITY)] = hip
+        _count_and_record(self.steps, self.trace, hip)
         return self._term_views, self._terms[:, len(REWARD_TERMS)], self.failed.copy()
 
     # ------------------------------------------------------------------------------------------------------------
