@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench figures results clean
+.PHONY: demo test lint bench figures results clean clean-cache
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -50,5 +50,10 @@ results: $(STAMP)
 	    --set eval_freq=100000 || exit 1; done
 	$(BIN)/python agents/results.py runs --out docs/results
 
-clean:
+clean: clean-cache
 	rm -rf $(VENV) demo_out .pytest_cache .ruff_cache
+
+# numba caches compiled kernels per source file and does not see edits in the files they call or inline
+# (the closed loop inlines the body model): after editing a kernel module, drop every cached kernel.
+clean-cache:
+	find nms_gym -name '*.nbi' -delete -o -name '*.nbc' -delete

@@ -10,7 +10,8 @@ Run from the repository root::
 Sections (targets from the issue in brackets, each printed with PASS/MISS):
 
 1. every registered id in ``nms_gym.ENV_VARIANTS``: ``gymnasium.make(id)`` steps/s with random actions (reset when
-   an episode ends) and real-time factor = steps/s x control_dt, medians of interleaved rounds (with 3);
+   an episode ends) and real-time factor = steps/s x control_dt: medians of 5 rounds (2 with --quick) that also
+   measure Walker2d-v5 (section 3), so that a slow phase of the machine hits all of them alike;
 2. the native batched env (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``): env-steps/s at
    N = 1, 64, 1024 [>= 50 000 env-steps/s per core], at the default 1 ms substep and at 2 ms and 5 ms, the split of
    the per-env-step cost into the compiled closed loop (``engine.loop.advance``) and the rest (Python), the
@@ -77,7 +78,7 @@ def run_single(env: gym.Env, steps: int, warmup: int, seed: int = 0) -> dict:
 
 
 def _median_of(runs: list[dict]) -> dict:
-    """The run with the median steps/s, plus the spread over all runs."""
+    """The run with the median steps/s (the upper one of an even count), plus the spread over all runs."""
     order = sorted(runs, key=lambda r: r["steps_per_s"])
     med = dict(order[len(order) // 2])
     med["rounds"] = len(runs)

@@ -148,12 +148,9 @@ class SwingTrackingTask:
         self, t: np.ndarray, hip: np.ndarray, U: np.ndarray, driven: np.ndarray, action: np.ndarray,
         prev_action: np.ndarray, out: np.ndarray,
     ) -> None:  # fmt: skip
-        """:meth:`update` with the hip angle, then :meth:`reward_into`: one compiled call per control step."""
-        _update_estimates(
-            t, hip, self.dt, self._alpha, self.hist, self.pos, self.filled, self.mean, self.prev, self.last_cross,
-            self.period_est, self.amp_est, self.target, self.target_next, self.change_time,
-        )  # fmt: skip
-        _reward_terms(self.period_est, self.amp_est, self.target, U, driven, action, prev_action, self._w, out)
+        """:meth:`update` with the hip angle, then :meth:`reward_into` (the env's per-step path)."""
+        self.update(t, hip)
+        self.reward_into(U, driven, action, prev_action, out)
 
     def reward_into(
         self, U: np.ndarray, driven: np.ndarray, action: np.ndarray, prev_action: np.ndarray, out: np.ndarray

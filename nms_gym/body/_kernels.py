@@ -22,9 +22,7 @@ from .params import (
     M_KSEE,
     M_L0,
     M_LCEOPT,
-    M_PEELINN,
     M_PEESLACK,
-    M_SEELINN,
     M_SEESLACK,
     NMCOL,
     NPOINTS,
@@ -32,35 +30,32 @@ from .params import (
     OFF_MUS,
     OFF_PA,
     OFF_PB,
-    S_ALC,
+    S_A,
     S_B,
     S_CC,
     S_CK,
     S_CLIN,
     S_DAMP,
-    S_ECC,
-    S_EK,
     S_FIXED,
     S_G,
     S_GMAX,
-    S_I2ALC,
-    S_I2ALE,
-    S_IA,
     S_INER,
-    S_ITACT,
-    S_ITDEACT,
-    S_IW,
     S_K1,
     S_K2,
     S_KPEE,
     S_MASS,
     S_MU,
+    S_PEELIN,
     S_QMAX,
     S_QMIN,
+    S_SEELIN,
+    S_TACT,
+    S_TDEACT,
     S_TRUNK,
     S_V0,
     S_VK,
     S_VMAX,
+    S_W,
 )
 
 NOUT = 98
@@ -136,48 +131,50 @@ STICK_POINTS = np.array([0, 7, 8, 9, 10, 11, 12, 13, 14, 15], dtype=np.int64)
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
-def _muscle(lce, a, lm, r, P, want_jd):
+def _muscle(lce, a, lm, r, P, ek, want_jd):
     """Hill muscle ``r`` (its row offset in P): returns (normalised SEE force, dLce/dt in Lceopt/s,
     d(dLce/dt)/dLce, d(dLce/dt)/dLm). The two derivatives are computed only when ``want_jd`` (else 0).
+    ``ek`` = exp(-vmax_activation_k), computed once per state by the caller.
     """
+    fmax = P[r + M_FMAX]
     lceopt = P[r + M_LCEOPT]
+    hill_a = P[S_A]
     b = P[S_DAMP]
     # series elastic element (normalised by Fmax); 1 N/m bidirectional linear term
     xs = lm - lce * lceopt - P[r + M_SEESLACK]
-    fsee = P[r + M_SEELINN] * xs
-    dfsee = -lceopt * P[r + M_SEELINN]
+    fsee = P[S_SEELIN] * xs / fmax
+    dfsee = -lceopt * P[S_SEELIN] / fmax
     if xs > 0.0:
         ksee = P[r + M_KSEE]
         fsee += ksee * xs * xs
         dfsee -= lceopt * 2.0 * ksee * xs
     # parallel elastic element
     xp = lce - P[r + M_PEESLACK]
-    fpee = P[r + M_PEELINN] * xp
-    dfpee = P[r + M_PEELINN]
+    fpee = P[S_PEELIN] * xp * lceopt / fmax
+    dfpee = P[S_PEELIN] * lceopt / fmax
     if xp > 0.0:
         fpee += P[S_KPEE] * xp * xp
         dfpee += 2.0 * P[S_KPEE] * xp
-    iw = P[S_IW]
-    z = (lce - 1.0) * iw
+    w = P[S_W]
+    z = (lce - 1.0) / w
     fiso = math.exp(-z * z)
-    dfiso = -2.0 * z * iw * fiso
+    dfiso = -2.0 * z / w * fiso
     fce = fsee - fpee
     dfce = dfsee - dfpee
-    vmax = P[S_VMAX] * (1.0 - math.exp(-P[S_VK] * a) + a * P[S_EK])
+    k = P[S_VK]
+    vmax = P[S_VMAX] * (1.0 - math.exp(-k * a) + a * ek)
     af = a * fiso
     if fce < af:  # concentric
-        al = P[S_ALC]
-        i2al = P[S_I2ALC]
-        be = af + b * vmax + fce * P[S_IA]
+        al = -b / hill_a
+        be = af + b * vmax + fce / hill_a
         ga = vmax * (af - fce)
-        be_f = P[S_IA]  # d(beta)/dF_CE, d(gamma)/dF_CE
+        be_f = 1.0 / hill_a  # d(beta)/dF_CE, d(gamma)/dF_CE
         ga_f = -vmax
         dbe = a * dfiso
         dga = vmax * a * dfiso
     else:  # eccentric
-        c = vmax * P[S_ECC]
+        c = vmax * hill_a * (P[S_GMAX] - 1.0) / (hill_a + 1.0)
         al = b
-        i2al = P[S_I2ALE]
         be = P[S_GMAX] * af + b * c - fce
         ga = c * (af - fce)
         be_f = -1.0
@@ -186,15 +183,14 @@ def _muscle(lce, a, lm, r, P, want_jd):
         dga = c * a * dfiso
     disc = be * be - 4.0 * al * ga
     sq = math.sqrt(disc)
-    v = (sq - be) * i2al
+    v = (-be + sq) / (2.0 * al)
     dv = 0.0
     dv_dlm = 0.0
     if want_jd:
         # implicit differentiation of al v^2 + be v + ga = 0, i.e. (2 al v + be) dv = -(v dbe + dga), 2 al v + be = sq
         if sq > 1e-300:
-            isq = 1.0 / sq
-            dv_dfce = -(v * be_f + ga_f) * isq
-            dv_fiso = -(v * dbe + dga) * isq
+            dv_dfce = -(v * be_f + ga_f) / sq
+            dv_fiso = -(v * dbe + dga) / sq
         else:  # double root (a = 0 and F_CE = 0): the pure-damper limit v = F_CE / b
             dv_dfce = 1.0 / b
             dv_fiso = 0.0
@@ -230,6 +226,7 @@ NWORK = W_Z + 9
 def dyn_one(x, u, M, has_M, P, out, jd, want_jd):
     """Evaluate gait2de at one state. Writes ``out`` (98) and, if ``want_jd``, the scalar Jacobians of each
     muscle's CE velocity: ``jd[i]`` = d(Lcedot_i)/dLce_i (1/s) and ``jd[16+i]`` = d(Lcedot_i)/dLm_i (1/(m s)).
+    x, u, M and out must be C-contiguous (they are viewed as one-row 2-D arrays).
 
     Returns 0 on success, 1 if x, u or M holds a non-finite value.
     """
@@ -267,8 +264,9 @@ def dyn_core(X, ix, U, iu, MM, im, has_M, P, OUT, io, jd, want_jd, ws):
             m = P[S_K2] * (qj - qmin) ** 2
         m -= P[S_B] * ws[W_QD + 3 + j] + P[S_K1] * qj
         ws[W_MOM + j] = m
-    itact = P[S_ITACT]
-    itdeact = P[S_ITDEACT]
+    tact = P[S_TACT]
+    tdeact = P[S_TDEACT]
+    ek = math.exp(-P[S_VK])
     for i in range(16):
         r = OFF_MUS + i * NMCOL
         lm = P[r + M_L0]
@@ -276,7 +274,7 @@ def dyn_core(X, ix, U, iu, MM, im, has_M, P, OUT, io, jd, want_jd, ws):
         for j in range(side, side + 3):
             lm -= P[r + M_D + j] * ws[W_Q + 3 + j]
         a = X[ix, 34 + i]
-        fsee, v, dv, dvm = _muscle(X[ix, 18 + i], a, lm, r, P, want_jd)
+        fsee, v, dv, dvm = _muscle(X[ix, 18 + i], a, lm, r, P, ek, want_jd)
         force = fsee * P[r + M_FMAX]
         OUT[io, O_FORCE + i] = force
         for j in range(side, side + 3):
@@ -286,7 +284,7 @@ def dyn_core(X, ix, U, iu, MM, im, has_M, P, OUT, io, jd, want_jd, ws):
             jd[i] = dv
             jd[16 + i] = dvm
         ui = U[iu, i]
-        OUT[io, 34 + i] = (ui - a) * (ui * itact + (1.0 - ui) * itdeact)
+        OUT[io, 34 + i] = (ui - a) * (ui / tact + (1.0 - ui) / tdeact)
     for j in range(6):
         OUT[io, O_MOM + j] = ws[W_MOM + j]
 
@@ -372,13 +370,13 @@ def dyn_core(X, ix, U, iu, MM, im, has_M, P, OUT, io, jd, want_jd, ws):
     cc_ = P[S_CC]
     clin = P[S_CLIN]
     mu = P[S_MU]
-    iv0 = -1.0 / P[S_V0]
+    v0 = P[S_V0]
     for ci in range(10):
         p = CONTACT_POINTS[ci]
         y = ws[W_POS + 2 * p + 1]
         d = 0.5 * (abs(y) - y)
         fy = (ck * d * d * d - clin * y) * (1.0 - cc_ * ws[W_VEL + 2 * p + 1])
-        fx = -mu * fy * (2.0 / (1.0 + math.exp(ws[W_VEL + 2 * p] * iv0)) - 1.0)
+        fx = -mu * fy * (2.0 / (1.0 + math.exp(-ws[W_VEL + 2 * p] / v0)) - 1.0)
         jx = W_J + 18 * p
         for c in range(pndof[p]):
             j = pdofs[p, c]
@@ -427,13 +425,12 @@ def dyn_core(X, ix, U, iu, MM, im, has_M, P, OUT, io, jd, want_jd, ws):
             s -= ws[rc + k] * ws[rc + k]
         s = math.sqrt(s)
         ws[rc + c] = s
-        inv = 1.0 / s
         for r in range(c + 1, n):
             rr = W_A + n * r
             t = ws[rr + c]
             for k in range(c):
                 t -= ws[rr + k] * ws[rc + k]
-            ws[rr + c] = t * inv
+            ws[rr + c] = t / s
     for r in range(n):
         rr = W_A + n * r
         t = ws[W_GQ + j0 + r]
@@ -454,7 +451,9 @@ def dyn_core(X, ix, U, iu, MM, im, has_M, P, OUT, io, jd, want_jd, ws):
 
 
 # The same function compiled inline into its callers (the batched loop and the closed loop): a call of dyn_core
-# passes some fifty scalars (every array argument is a struct) and costs ~0.1 us, 8 % of an evaluation.
+# passes some fifty scalars (every array argument is a struct) and costs ~0.1 us, 8 % of an evaluation. (It shares
+# dyn_core's numba cache index, harmlessly: the code is the same.) numba does not track dependencies between files:
+# after editing this module, clear the caches (`make clean-cache`) or the closed loop keeps its inlined old copy.
 dyn_core_inline = nb.njit(cache=True, error_model="numpy", inline="always")(dyn_core.py_func)
 
 
@@ -540,7 +539,7 @@ def _rk4_body_step(X, UT, n, MT, im, has_M, P, h, OUT, jd, Kk, Y, ws):
 
 @nb.njit(cache=True, error_model="numpy")
 def simulate_body(x, UT, MT, has_M, P, h, nsteps, nsub, method, XS, s0):
-    """Integrate ``nsteps`` steps from x (in place), storing every ``nsub``-th state into XS[s0 + ...].
+    """Integrate ``nsteps`` steps from x (in place, C-contiguous), storing every ``nsub``-th state into XS[s0 + ...].
 
     UT/MT hold the inputs at the step boundaries (ROS2: rows n, n+1) or half steps (RK4: rows 2n, 2n+1, 2n+2).
     Returns -1, or the index of the step at which the state became non-finite (x then holds the last finite
@@ -548,7 +547,7 @@ def simulate_body(x, UT, MT, has_M, P, h, nsteps, nsub, method, XS, s0):
     """
     X = x.reshape((1, 50))
     out = np.empty((1, NOUT))
-    jd = np.empty(48)
+    jd = np.empty(32)
     a = np.zeros((1, 50))
     b = np.zeros((1, 50))
     c = np.zeros((1, 50))

@@ -63,6 +63,7 @@ class Gait2de:
         self.packed = packed
         self.packed.setflags(write=False)
         self._zeros_m = np.zeros((1, 9))
+        self._jd_scratch = np.zeros(2 * layout.NMUS)  # the Jacobian scratch dyn_batch needs (unused: want_jd False)
 
     def __repr__(self) -> str:
         ft = "" if self.fixed_trunk is None else f", fixed_trunk={self.fixed_trunk}"
@@ -111,7 +112,7 @@ class Gait2de:
         else:
             MM = self._zeros_m
         out = np.empty((n, K.NOUT))
-        bad = K.dyn_batch(X, U, MM, has_m, self.packed, out, self._zeros_m[0], False)
+        bad = K.dyn_batch(X, U, MM, has_m, self.packed, out, self._jd_scratch, False)
         if bad >= 0:
             _raise_nonfinite(X[bad], U[bad], MM[bad] if has_m else None, index=np.unravel_index(bad, lead))
         return _split(out.reshape(*lead, K.NOUT))

@@ -271,19 +271,10 @@ S_MASS = 32  # 7 body masses
 S_INER = 39  # 7 body inertias
 S_FIXED = 46  # 1.0 = trunk held (set by Gait2de, not a file parameter)
 S_TRUNK = 47  # 3 entries: held hip x (m), hip y (m), trunk angle (rad)
-# derived scalars (computed once here so that the kernel multiplies instead of dividing)
-S_IW = 50  # 1 / width
-S_IA = 51  # 1 / Hill a
-S_ITACT, S_ITDEACT = 52, 53  # 1 / t_act, 1 / t_deact (1/s)
-S_EK = 54  # exp(-vmax_activation_k)
-S_ECC = 55  # Hill a (gmax - 1) / (Hill a + 1): eccentric c / vmax
-S_ALC = 56  # concentric alpha = -damping / Hill a
-S_I2ALC, S_I2ALE = 57, 58  # 1 / (2 alpha), concentric and eccentric (alpha_ecc = damping)
 # muscle table (16 x NMCOL)
 M_FMAX, M_LCEOPT, M_PEESLACK, M_SEESLACK, M_L0, M_KSEE = range(6)
 M_D = 6  # 6 moment arms (R hip knee ankle L hip knee ankle)
-M_IFMAX, M_PEELINN, M_SEELINN = 12, 13, 14  # derived: 1/fmax (1/N), pee_linear lceopt/fmax, see_linear/fmax (1/m)
-NMCOL = 16
+NMCOL = 12
 OFF_MUS = NSCAL
 OFF_PA = OFF_MUS + layout.NMUS * NMCOL
 OFF_PB = OFF_PA + NPOINTS * NSEG
@@ -303,12 +294,6 @@ def _pack(p: Gait2deParams) -> np.ndarray:
     v[S_TACT], v[S_TDEACT] = m.t_act, m.t_deact
     s = p.segments
     segs = (s.trunk, s.thigh, s.shank, s.foot, s.thigh, s.shank, s.foot)
-    v[S_IW], v[S_IA] = 1.0 / m.width, 1.0 / m.hill_a
-    v[S_ITACT], v[S_ITDEACT] = 1.0 / m.t_act, 1.0 / m.t_deact
-    v[S_EK] = math.exp(-m.vmax_activation_k)
-    v[S_ECC] = m.hill_a * (m.gmax - 1.0) / (m.hill_a + 1.0)
-    v[S_ALC] = -m.damping / m.hill_a
-    v[S_I2ALC], v[S_I2ALE] = 1.0 / (2.0 * v[S_ALC]), 1.0 / (2.0 * m.damping)
     v[S_MASS : S_MASS + NSEG] = [g.mass for g in segs]
     v[S_INER : S_INER + NSEG] = [g.inertia for g in segs]
 
@@ -319,9 +304,6 @@ def _pack(p: Gait2deParams) -> np.ndarray:
         mus[i, M_KSEE] = 1.0 / (m.umax * mu.see_slack) ** 2
         side = 0 if i < 8 else 3
         mus[i, M_D + side : M_D + side + 3] = (mu.d_hip, mu.d_knee, mu.d_ankle)
-        mus[i, M_IFMAX] = 1.0 / mu.fmax
-        mus[i, M_PEELINN] = m.pee_linear * mu.lceopt / mu.fmax
-        mus[i, M_SEELINN] = m.see_linear / mu.fmax
     v[OFF_MUS:OFF_PA] = mus.ravel()
 
     a = np.zeros((NPOINTS, NSEG))

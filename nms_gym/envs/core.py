@@ -30,10 +30,6 @@ ACTIVITY_REF_RAD = 2.0
 HISTORY_S = 2.5  # s, longest window of the amplitude estimate (a period beyond it is cut to it)
 METRICS_WARMUP_S = 3.0  # s, start of the episode excluded from the clinical metrics (the rhythm's start-up transient)
 TRACE_CAPACITY = 20_000  # control steps of hip angle kept per episode for the clinical metrics
-_INFO_SCALARS = (
-    "time", "hip_angle", "knee_angle", "ankle_angle", "excitation_flexor", "excitation_extensor", "target_period_s",
-    "target_amplitude_rad", "period_estimate_s", "amplitude_estimate_rad",
-)  # fmt: skip
 
 
 @nb.njit(cache=True)
@@ -161,10 +157,11 @@ class HipSwingEngine:
         self.loop.write_commands(self.cmd, self.command)
         self.loop.refresh_outputs(self.state, rows, self.cmd, self.mods)
 
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """Advance all rows one control step. Returns (reward terms dict, total reward, terminated, info arrays)."""
+    def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, dict[str, Any]]:
+        """Advance all rows one control step. Returns (reward terms dict, total reward, terminated, info arrays),
+        all fresh arrays."""
         terms, reward, terminated = self.advance(action)
-        return terms, reward, terminated, self.info(terms)
+        return {k: v.copy() for k, v in terms.items()}, reward.copy(), terminated, self.info(terms)
 
     def advance(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
         """:meth:`step` without building the info arrays: (reward terms, total reward, terminated). The arrays
@@ -228,25 +225,25 @@ class HipSwingEngine:
         return info
 
     def info_row(self, row: int, terms: dict[str, np.ndarray] | None = None) -> dict[str, Any]:
-        """:meth:`info` of one row, as Python floats (and (4,) arrays for the commands): the single env's info."""
+        """:meth:`info` of one row (same keys, same order), as Python floats and (4,) command arrays: the single
+        env's info, built without the per-row arrays."""
         st, task = self.state, self.task
         y = st.y[row]
-        pe = task.period_est[row]
-        info: dict[str, Any] = dict(
-            zip(
-                _INFO_SCALARS,
-                (
-                    st.t[row], y[self.joints[0]], y[self.joints[1]], y[self.joints[2]], st.u[row, self.flexor],
-                    st.u[row, self.extensor], task.target[row, 0], task.target[row, 1],
-                    pe if math.isfinite(pe) else 0.0, task.amp_est[row],
-                ),
-                strict=True,
-            )
-        )  # fmt: skip
-        for k, v in info.items():
-            info[k] = float(v)
-        info["command"] = self.agent_command[row].copy()
-        info["effective_command"] = self.command[row, 0, :].copy()
+        pe = float(task.period_est[row])
+        info: dict[str, Any] = {
+            "time": float(st.t[row]),
+            "hip_angle": float(y[self.joints[0]]),
+            "knee_angle": float(y[self.joints[1]]),
+            "ankle_angle": float(y[self.joints[2]]),
+            "command": self.agent_command[row].copy(),
+            "effective_command": self.command[row, 0, :].copy(),
+            "excitation_flexor": float(st.u[row, self.flexor]),
+            "excitation_extensor": float(st.u[row, self.extensor]),
+            "target_period_s": float(task.target[row, 0]),
+            "target_amplitude_rad": float(task.target[row, 1]),
+            "period_estimate_s": pe if math.isfinite(pe) else 0.0,
+            "amplitude_estimate_rad": float(task.amp_est[row]),
+        }
         if terms is not None:
             for k in REWARD_TERMS:
                 info[k] = float(terms[k][row])

@@ -261,7 +261,6 @@ class HipSwingVectorEnv(VectorEnv):
         actions = np.asarray(actions, dtype=np.float64)
         eng = self._engine
         terms, reward, terminated, info = eng.step(actions)
-        reward = reward.copy()
         truncated = np.zeros(self.num_envs, dtype=bool)
         if self.max_episode_steps is not None:
             truncated = (eng.steps >= self.max_episode_steps) & ~terminated

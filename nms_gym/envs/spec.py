@@ -42,10 +42,9 @@ _ACTION_HALF_RANGE = 0.5 * (ACTION_HIGH - ACTION_LOW)
 _ACTION_LOW = ACTION_LOW.copy()  # frozen copy for the compiled path
 
 
-def to_physical(action: np.ndarray, clipped: bool = False) -> np.ndarray:
-    """Affine map of normalised actions (..., 4) in [-1, 1] (clipped to it, unless the caller says they already
-    are: ``clipped=True``) to physical commands (..., 4)."""
-    a = np.asarray(action) if clipped else np.clip(action, -1.0, 1.0)
+def to_physical(action: np.ndarray) -> np.ndarray:
+    """Affine map of normalised actions (..., 4) in [-1, 1] (clipped) to physical commands (..., 4)."""
+    a = np.clip(action, -1.0, 1.0)
     return ACTION_LOW + (a + 1.0) * _ACTION_HALF_RANGE
 
 

@@ -307,8 +307,8 @@ def add_tremor(
     freq = np.broadcast_to(np.asarray(freq, dtype=np.float64), amp.shape)
     phase = np.broadcast_to(np.asarray(phase, dtype=np.float64), amp.shape)
     _add_tremor_rows(
-        mods.tremor_amp, mods.tremor_freq, mods.tremor_phase, amp, freq, phase, _index_array(flexors),
-        _index_array(extensors),
+        mods.tremor_amp, mods.tremor_freq, mods.tremor_phase, amp, freq, phase, _index_array(tuple(flexors)),
+        _index_array(tuple(extensors)),
     )  # fmt: skip
 
 

@@ -106,7 +106,7 @@ def loop_run(
     R = np.empty((1, ny))
     yprev = np.empty(ny)
     out = np.empty((1, NOUT))
-    jd = np.empty(48)
+    jd = np.empty(32)
     ws = np.empty(NWORK)
     hold = np.empty(ncpg)
     mods = (GAIN, TONIC, TAMP, TFREQ, TPHASE)
