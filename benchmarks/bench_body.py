@@ -80,13 +80,15 @@ def bench_single(quick: bool) -> dict:
     u = np.full(16, 0.1)
     M = np.array([5.0, -3.0, 1.0, 2.0, -1.0, 0.5, -2.0, 1.0, -0.5])
     env = {"free": free, "held": held, "xf": x_free, "xh": x_held, "u": u, "M": M}
-    res = {
-        "free_us": us_per_call("free.dynamics(xf, u)", env, number, repeats),
-        "free_with_M_us": us_per_call("free.dynamics(xf, u, M)", env, number, repeats),
-        "held_us": us_per_call("held.dynamics(xh, u)", env, number, repeats),
-        "calls_per_repeat": number,
-        "repeats": repeats,
-    }
+    stmts = {"free_us": "free.dynamics(xf, u)", "free_with_M_us": "free.dynamics(xf, u, M)",
+             "held_us": "held.dynamics(xh, u)"}  # fmt: skip
+    # interleaved: each repeat times all three once, so that a slow phase of the machine hits them alike
+    times: dict[str, list[float]] = {k: [] for k in stmts}
+    for _ in range(repeats):
+        for k, stmt in stmts.items():
+            times[k].append(us_per_call(stmt, env, number, 1))
+    res = {k: statistics.median(v) for k, v in times.items()}
+    res.update({"calls_per_repeat": number, "repeats": repeats})
     return res
 
 
