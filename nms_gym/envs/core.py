@@ -177,8 +177,8 @@ class HipSwingEngine:
         if self.impairments:
             self.mods.reset()
             activity = np.clip(self.task.amp_est / ACTIVITY_REF_RAD, 0.0, 1.0)
-            for imp in self.impairments:
-                imp.apply(self.state.t, self.command, self.mods, activity)
+            for imp in self.impairments:  # shapes fixed at construction, every row reset: the checks hold
+                imp.apply_checked_by_caller(self.state.t, self.command, self.mods, activity)
         self.loop.write_commands(self.cmd, self.command)
         self.loop.advance(self.state, self.cmd, self.mods, self.nsub)
         np.greater(self.state.status, 0, out=self.failed)

@@ -274,6 +274,14 @@ class Impairment:
             raise ValueError(f"mods: expected LoopModifiers for {n} envs, got {mods.n}")
         self._apply(t, command, mods, np.clip(activity, 0.0, 1.0))
 
+    def apply_checked_by_caller(
+        self, t: np.ndarray, command: np.ndarray, mods: LoopModifiers, activity: np.ndarray
+    ) -> None:
+        """:meth:`apply` without its argument checks, for a caller that guarantees them: shapes as documented there
+        (for the ``n`` of the last full reset) and ``activity`` already in [0, 1]. The same result; the env's
+        per-step path (the checks cost more than some impairments' work)."""
+        self._apply(t, command, mods, activity)
+
     def state_info(self) -> dict[str, np.ndarray]:
         """Per-env state for logging (flat keys, arrays of shape (n,)); empty for deterministic impairments."""
         return {}
