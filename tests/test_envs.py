@@ -136,6 +136,45 @@ def test_reward_terms_sum_exactly_and_info_units():
             assert isinstance(info[k], float) and abs(info[k]) < np.pi
 
 
+def test_compiled_observation_and_reward_match_their_numpy_definitions():
+    """The per-step compiled paths (observation gather, reward terms) against the documented numpy definitions."""
+    from nms_gym.envs.spec import OBSERVATIONS, normalise_observation
+
+    env = gym.make_vec("nms_gym/HipSwing-PD-moderate-v0", num_envs=3, vectorization_mode="vector_entry_point")
+    obs, _ = env.reset(seed=5)
+    eng = env.unwrapped.engine
+    rng = np.random.default_rng(1)
+    w = eng.task.params
+    for _ in range(120):
+        prev = eng.prev_action.copy()
+        a = rng.uniform(-1.5, 1.5, (3, 4))  # also outside [-1, 1]: clipped
+        obs, r, _, _, info = env.step(a)
+        st, task, j = eng.state, eng.task, eng.joints
+        fl, ex = eng.flexor, eng.extensor
+        period = np.where(np.isfinite(task.period_est), task.period_est, 0.0)
+        phys = np.concatenate(
+            [st.y[:, j], st.y[:, [9 + j[0], 9 + j[1], 9 + j[2]]], st.y[:, 50:54], st.layers[:, 0, 0:4],
+             st.y[:, [34 + fl, 34 + ex]], st.y[:, [18 + fl, 18 + ex]], st.forces[:, [fl, ex]] / eng.fmax,
+             task.target, period[:, None], task.amp_est[:, None], eng.prev_action],
+            axis=1,
+        )  # fmt: skip
+        assert phys.shape[1] == len(OBSERVATIONS)
+        np.testing.assert_array_equal(obs, normalise_observation(phys))
+        clipped = np.clip(a, -1.0, 1.0)
+        np.testing.assert_array_equal(eng.prev_action, clipped)
+        pt, at = task.target[:, 0], task.target[:, 1]  # the formulas of the nms_gym.tasks docstring
+        perr = np.where(np.isfinite(task.period_est), np.abs(task.period_est - pt) / pt, 1.0)
+        terms = {
+            "reward_period": -w.w_period * np.minimum(perr, 1.0),
+            "reward_amplitude": -w.w_amplitude * np.minimum(np.abs(task.amp_est - at) / at, 1.0),
+            "reward_effort": -w.w_effort * np.mean(st.u[:, [fl, ex]] ** 2, axis=1),
+            "reward_smooth": -w.w_smooth * np.mean((clipped - prev) ** 2, axis=1) / 4.0,
+        }
+        for k in REWARD_TERMS:
+            np.testing.assert_array_equal(info[k], terms[k])
+        np.testing.assert_array_equal(r, type(task).total(terms))
+
+
 def test_episode_end_truncates_and_reports_clinical_metrics():
     env = gym.make("nms_gym/HipSwing-v0")
     env.reset(seed=2)
