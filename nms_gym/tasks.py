@@ -158,19 +158,8 @@ class SwingTrackingTask:
         """Write the reward terms of every row into ``out[:, :4]`` and the reward (their sum) into ``out[:, 4]``.
 
         ``U[:, driven]`` (float64, (n, 16) and int64 indices) are the driven muscles' excitations; ``action`` and
-        ``prev_action`` (n, 4) float64 the normalised actions. The same numbers as :meth:`reward`, without
-        allocating (the env's per-step path)."""
+        ``prev_action`` (n, 4) float64 the normalised actions (the definitions are in the module docstring)."""
         _reward_terms(self.period_est, self.amp_est, self.target, U, driven, action, prev_action, self._w, out)
-
-    def reward(self, u_driven: np.ndarray, action: np.ndarray, prev_action: np.ndarray) -> dict[str, np.ndarray]:
-        """The weighted reward terms (arrays of shape (n,)), in ``REWARD_TERMS`` order."""
-        out = np.empty((self.n, len(REWARD_TERMS) + 1))
-        u = np.ascontiguousarray(u_driven, dtype=np.float64)
-        _reward_terms(
-            self.period_est, self.amp_est, self.target, u, np.arange(u.shape[1]), np.asarray(action, np.float64),
-            np.asarray(prev_action, np.float64), self._w, out,
-        )  # fmt: skip
-        return {k: out[:, j] for j, k in enumerate(REWARD_TERMS)}
 
     @staticmethod
     def total(terms: dict[str, np.ndarray]) -> np.ndarray:
