@@ -70,8 +70,8 @@ class ClosedLoop:
             pc.append([pf.pack(), pe.pack()])
         self.pc = np.array(pc)
         self.flexor_muscles = tuple(int(i) for i in np.flatnonzero(self.wmap[:, 0].sum(0)))
-        self._fresh: LoopState | None = None  # the initial state of one loop, computed on first reset
         self.extensor_muscles = tuple(int(i) for i in np.flatnonzero(self.wmap[:, 1].sum(0)))
+        self._fresh: LoopState | None = None  # the initial state of one loop, computed on first reset
 
     # ------------------------------------------------------------------------------------------------------------
     def with_body_params(self, params: Gait2deParams) -> ClosedLoop:
