@@ -4,6 +4,13 @@ The combined state of one environment is ``y = [x_body (50) | CPG 0 (4) | CPG 1 
 states advance together in one fixed-step ROS2 scheme (see :mod:`nms_gym.body.integrate`): the CE-length rows of
 the body are linearly implicit, every other row (multibody, activations, neurons) explicit. This module only
 composes the body kernels (:mod:`nms_gym.body._kernels`) and the neural kernels (:mod:`nms_gym.neural.cpg`).
+
+Environments are advanced in blocks of ``LANES``: a block's states are copied into a structure-of-arrays block
+(one row per state entry, one column, "lane", per environment), every stage of the model is a loop over the
+lanes (vectorised by LLVM), and the block is copied back after the last substep. :func:`loop_run` does this for
+any number of environments; :func:`loop_run1` runs the same implementation one environment at a time with the
+lane count fixed to 1, which compiles to scalar code (faster for a single environment). Both give bit-identical
+results.
 """
 
 from __future__ import annotations
@@ -13,8 +20,9 @@ import math
 import numba as nb
 import numpy as np
 
-from ..body._kernels import NOUT, NWORK, O_FORCE, dyn_core_inline, ros2_solve_body, row_finite
-from ..neural.cpg import kick_currents, mlr_values, mn_output, pf_output, rg_rates, sn_output
+from .._vmath import lane, vsincos
+from ..body._kernels import LANES, NOUT, NWORK, O_FORCE, dyn_lane1, dyn_lanes, ros2_solve_lanes
+from ..neural.cpg import kick_currents, mlr_constant, mlr_values, mn_output, pf_output, rg_rates, sn_output
 from ..neural.params import P_SN_ALPHA_E, P_SN_ALPHA_F, P_SN_THETA_E, P_SN_THETA_F
 
 NB = 50  # body states
@@ -23,63 +31,266 @@ NLAY = 6  # recorded layer outputs per CPG: PF_F, PF_E, MN_F, MN_E, SN_F, SN_E
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
-def loop_deriv(Ys, iy, t, e, CMD, cl, PB, PC, npc, jdof, wmap, mods, hold, use_hold, DY, jd, want_jd, U, LAY, OUT, ws):
-    """Derivative ``DY[0]`` of env ``e``'s combined state ``Ys[iy]`` at time ``t``; also fills its excitations
-    ``U[e]``, layer outputs ``LAY[e]`` and the body outputs ``OUT[0]``.
+def _loop_deriv(YS, TS, tshift, e0, nl, CMD, cl, PB, PC, npc, jdof, wmap, tremor, MODS, HOLD, DELAY, DY, JD,
+                want_jd, UB, LAYB, OB, WS, BAD, MV, CONSTC):  # fmt: skip
+    """Derivative ``DY`` of the combined states ``YS`` of lanes ``0 .. nl-1`` (environments ``e0 ..``) at times
+    ``TS + tshift``; also fills their excitations ``UB``, layer outputs ``LAYB`` (row ``6 c + k``) and body
+    outputs ``OB``. ``BAD``: NaN where a lane's body input was non-finite.
 
     ``CMD``: the packed MLR commands, flat (env, CPG, ``cl`` entries); ``PC``: the CPG parameters, flat (CPG, side,
-    ``npc`` entries; side 0 drives the flexor MN and SN, side 1 the extensor); ``mods = (GAIN, TONIC, TAMP,
-    TFREQ, TPHASE)``, the modifier rows. ``hold`` holds the (delayed) joint angle per CPG when ``use_hold``;
-    otherwise the sensory neurons read the joint angle in the state. Everything is addressed by offset (no array
-    views: each costs an allocation in numba). Returns the body kernel status (0 = ok).
+    ``npc`` entries; side 0 drives the flexor MN and SN, side 1 the extensor). ``MODS``: the modifier block, rows
+    ``[gain (16) | tonic (16) | tremor amplitude (16) | tremor phase (16) | tremor frequency (1)]``; ``tremor``:
+    whether any lane has a tremor amplitude. ``HOLD`` (n_cpg, lanes): the delayed joint angles, read by the sensory
+    neurons of lanes whose ``DELAY`` is positive (the others read the joint angle in the state). ``MV``: scratch.
     """
-    gain, tonic, tamp, tfreq, tphase = mods
     ncpg = jdof.shape[0]
-    for i in range(16):
-        U[e, i] = 0.0
+    # MLR commands: per lane, scalar (step schedules are lookups); constant commands were evaluated at the block
+    # start (CONSTC)
+    for b in range(nl):
+        if not CONSTC[b]:
+            t = TS[b] + tshift
+            for c in range(ncpg):
+                i_inj, sigma_s, alpha, theta = mlr_values(t, CMD, ((e0 + b) * ncpg + c) * cl)
+                MV[4 * c, b] = i_inj
+                MV[4 * c + 1, b] = sigma_s
+                MV[4 * c + 2, b] = alpha
+                MV[4 * c + 3, b] = theta
+    # sensory inputs: the delayed joint angle where a lane has a delay
     for c in range(ncpg):
-        phi = hold[c] if use_hold else Ys[iy, jdof[c]]
+        jc = jdof[c]
+        for b0 in range(nl):
+            b = lane(b0)
+            MV[4 * ncpg + c, b] = HOLD[c, b] if DELAY[e0 + b] > 0 else YS[jc, b]
+    for i in range(16):
+        for b0 in range(nl):
+            UB[i, lane(b0)] = 0.0
+    for c in range(ncpg):
         of = 2 * c * npc
         oe = of + npc
-        sn_f = sn_output(phi, PC[of + P_SN_ALPHA_F], PC[of + P_SN_THETA_F])
-        sn_e = sn_output(phi, PC[oe + P_SN_ALPHA_E], PC[oe + P_SN_THETA_E])
-        i_inj, sigma_s, alpha, theta = mlr_values(t, CMD, (e * ncpg + c) * cl)
-        b = NB + NCS * c
-        v_f = Ys[iy, b]
-        v_e = Ys[iy, b + 2]
-        pf_f = pf_output(v_f, alpha, theta, PC, of)
-        pf_e = pf_output(v_e, alpha, theta, PC, oe)
-        mn_f = mn_output(pf_f, sn_f, PC, of)
-        mn_e = mn_output(pf_e, sn_e, PC, oe)
-        LAY[e, c, 0] = pf_f
-        LAY[e, c, 1] = pf_e
-        LAY[e, c, 2] = mn_f
-        LAY[e, c, 3] = mn_e
-        LAY[e, c, 4] = sn_f
-        LAY[e, c, 5] = sn_e
-        i_f, i_e = kick_currents(t, i_inj, PC, of)
-        DY[0, b], DY[0, b + 1], DY[0, b + 2], DY[0, b + 3] = rg_rates(
-            v_f, Ys[iy, b + 1], v_e, Ys[iy, b + 3], i_f, i_e, sigma_s, PC, of
-        )
+        sn_af = PC[of + P_SN_ALPHA_F]
+        sn_tf = PC[of + P_SN_THETA_F]
+        sn_ae = PC[oe + P_SN_ALPHA_E]
+        sn_te = PC[oe + P_SN_THETA_E]
+        y0 = NB + NCS * c
+        lay = NLAY * c
+        for b0 in range(nl):
+            b = lane(b0)
+            t = TS[b] + tshift
+            phi = MV[4 * ncpg + c, b]
+            sn_f = sn_output(phi, sn_af, sn_tf)
+            sn_e = sn_output(phi, sn_ae, sn_te)
+            alpha = MV[4 * c + 2, b]
+            theta = MV[4 * c + 3, b]
+            v_f = YS[y0, b]
+            v_e = YS[y0 + 2, b]
+            pf_f = pf_output(v_f, alpha, theta, PC, of)
+            pf_e = pf_output(v_e, alpha, theta, PC, oe)
+            mn_f = mn_output(pf_f, sn_f, PC, of)
+            mn_e = mn_output(pf_e, sn_e, PC, oe)
+            LAYB[lay, b] = pf_f
+            LAYB[lay + 1, b] = pf_e
+            LAYB[lay + 2, b] = mn_f
+            LAYB[lay + 3, b] = mn_e
+            LAYB[lay + 4, b] = sn_f
+            LAYB[lay + 5, b] = sn_e
+            i_f, i_e = kick_currents(t, MV[4 * c, b], PC, of)
+            DY[y0, b], DY[y0 + 1, b], DY[y0 + 2, b], DY[y0 + 3, b] = rg_rates(
+                v_f, YS[y0 + 1, b], v_e, YS[y0 + 3, b], i_f, i_e, MV[4 * c + 1, b], PC, of
+            )
         for i in range(16):
-            U[e, i] += wmap[c, 0, i] * mn_f + wmap[c, 1, i] * mn_e
-    tw = 2.0 * math.pi * tfreq[e] * t
+            wf = wmap[c, 0, i]
+            we = wmap[c, 1, i]
+            if wf != 0.0 or we != 0.0:
+                for b0 in range(nl):
+                    b = lane(b0)
+                    UB[i, b] += wf * LAYB[lay + 2, b] + we * LAYB[lay + 3, b]
+    # modifiers (impairments): MN gain, tonic drive, tremor; then the clip to [0, 1]
     for i in range(16):
-        v = gain[e, i] * U[e, i] + tonic[e, i]
-        if tamp[e, i] != 0.0:
-            v += tamp[e, i] * math.sin(tw + tphase[e, i])
-        U[e, i] = min(max(v, 0.0), 1.0)
-    st = dyn_core_inline(Ys, iy, U, e, U, e, False, PB, OUT, 0, jd, want_jd, ws)
+        for b0 in range(nl):
+            b = lane(b0)
+            v = MODS[i, b] * UB[i, b] + MODS[16 + i, b]
+            if tremor:
+                amp = MODS[32 + i, b]
+                s, _ = vsincos(2.0 * math.pi * MODS[64, b] * (TS[b] + tshift) + MODS[48 + i, b])
+                v = (v + amp * s) if amp != 0.0 else v
+            UB[i, b] = min(max(v, 0.0), 1.0)
+    if nl == 1:
+        dyn_lane1(YS, UB, UB, False, PB, OB, JD, want_jd, WS, BAD)
+    else:
+        dyn_lanes(YS, UB, UB, False, PB, OB, JD, want_jd, WS, BAD, nl)
     for i in range(NB):
-        DY[0, i] = OUT[0, i]
-    return st
+        for b0 in range(nl):
+            b = lane(b0)
+            DY[i, b] = OB[i, b]
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _loop_block(Y, T, h, nsub, CMD, cl, PB, PC, npc, jdof, wmap, GAIN, TONIC, TAMP, TFREQ, TPHASE, DELAY, HIST, HPOS,
+                U, LAY, FORCE, STATUS, e0, nl, S):  # fmt: skip
+    """Advance environments ``e0 .. e0+nl-1`` by ``nsub`` substeps (see :func:`loop_run`); ``S``: the scratch
+    blocks (:func:`_scratch`)."""
+    YB, F, K1, Y2, R, YP, UB, OB, JD, WS, BAD, ACC, RUN, TB, TP, MODS, HOLD, LAYB, MV, CONSTC = S
+    ny = Y.shape[1]
+    ncpg = jdof.shape[0]
+    hl = HIST.shape[2]
+    tremor = False
+    for b in range(nl):
+        e = e0 + b
+        for i in range(ny):
+            YB[i, b] = Y[e, i]
+        TB[b] = T[e]
+        RUN[b] = True
+        STATUS[e] = 0
+        for i in range(16):
+            MODS[i, b] = GAIN[e, i]
+            MODS[16 + i, b] = TONIC[e, i]
+            MODS[32 + i, b] = TAMP[e, i]
+            MODS[48 + i, b] = TPHASE[e, i]
+            tremor = tremor or TAMP[e, i] != 0.0
+        MODS[64, b] = TFREQ[e]
+        d = DELAY[e]
+        for c in range(ncpg):  # the delayed angles as of now (also used when nsub = 0)
+            HOLD[c, b] = HIST[e, c, (HPOS[e] - d + hl) % hl]
+        const = True
+        for c in range(ncpg):
+            const = const and mlr_constant(CMD, (e * ncpg + c) * cl)
+        CONSTC[b] = const
+        if const:  # the same values at every time
+            for c in range(ncpg):
+                i_inj, sigma_s, alpha, theta = mlr_values(0.0, CMD, (e * ncpg + c) * cl)
+                MV[4 * c, b] = i_inj
+                MV[4 * c + 1, b] = sigma_s
+                MV[4 * c + 2, b] = alpha
+                MV[4 * c + 3, b] = theta
+    # Evaluations 2s and 2s + 1 are the two ROS2 stages of substep s; evaluation 2 nsub gives the outputs at the
+    # final state (its derivative is discarded). One call site, so that the inlined model is compiled once.
+    nstop = 0
+    last = 2 * nsub
+    for k in range(last + 1):
+        s = k // 2
+        second = k % 2 == 1
+        if k == last:
+            _loop_deriv(YB, TB, 0.0, e0, nl, CMD, cl, PB, PC, npc, jdof, wmap, tremor, MODS, HOLD, DELAY, F, JD, False,
+                        UB, LAYB, OB, WS, BAD, MV, CONSTC)  # fmt: skip
+            break
+        if not second:  # substep start
+            for b in range(nl):  # sensory history (delay line), sampled at the substep start, for running lanes
+                if RUN[b]:
+                    e = e0 + b
+                    d = DELAY[e]
+                    for c in range(ncpg):
+                        HIST[e, c, HPOS[e]] = YB[jdof[c], b]
+                        HOLD[c, b] = HIST[e, c, (HPOS[e] - d + hl) % hl]
+                    HPOS[e] = (HPOS[e] + 1) % hl
+            for i in range(ny):
+                for b0 in range(nl):
+                    b = lane(b0)
+                    YP[i, b] = YB[i, b]
+            for b0 in range(nl):
+                b = lane(b0)
+                TP[b] = TB[b]
+                ACC[b] = 0.0  # stays 0 while the substep's inputs and result are finite (x * 0 is NaN for inf, NaN)
+        # stage 1 at (t, y); stage 2 at (t + h, y + h k1)
+        _loop_deriv(Y2 if second else YB, TP, h if second else 0.0, e0, nl, CMD, cl, PB, PC, npc, jdof, wmap, tremor,
+                    MODS, HOLD, DELAY, F, JD, not second, UB, LAYB, OB, WS, BAD, MV, CONSTC)  # fmt: skip
+        for b0 in range(nl):
+            b = lane(b0)
+            ACC[b] += BAD[b]
+        if not second:  # k1 = W^-1 f(t, y) (body rows), f (neural rows); Y2 = y + h k1
+            ros2_solve_lanes(F, K1, JD, PB, h, nl)
+            for i in range(NB, ny):
+                for b0 in range(nl):
+                    b = lane(b0)
+                    K1[i, b] = F[i, b]
+            for i in range(ny):
+                for b0 in range(nl):
+                    b = lane(b0)
+                    Y2[i, b] = YB[i, b] + h * K1[i, b]
+            continue
+        # k2 = W^-1 (f - 2 k1); y += h (3/2 k1 + 1/2 k2)
+        for i in range(ny):
+            for b0 in range(nl):
+                b = lane(b0)
+                R[i, b] = F[i, b] - 2.0 * K1[i, b]
+        ros2_solve_lanes(R, Y2, JD, PB, h, nl)
+        for i in range(NB, ny):
+            for b0 in range(nl):
+                b = lane(b0)
+                Y2[i, b] = R[i, b]
+        for i in range(ny):
+            for b0 in range(nl):
+                b = lane(b0)
+                yn = YB[i, b] + h * (1.5 * K1[i, b] + 0.5 * Y2[i, b])
+                YB[i, b] = yn
+                ACC[b] += yn * 0.0
+        for b0 in range(nl):
+            b = lane(b0)
+            TB[b] = TP[b] + h
+        # lanes that failed now stop (status = 1 + substep); stopped lanes stay at their last finite state
+        for b in range(nl):
+            if RUN[b] and ACC[b] != 0.0:
+                RUN[b] = False
+                STATUS[e0 + b] = 1 + s
+                nstop += 1
+        if nstop > 0:
+            for b in range(nl):
+                if not RUN[b]:
+                    for i in range(ny):
+                        YB[i, b] = YP[i, b]
+                    TB[b] = TP[b]
+    for b in range(nl):
+        e = e0 + b
+        for i in range(ny):
+            Y[e, i] = YB[i, b]
+        T[e] = TB[b]
+        for i in range(16):
+            U[e, i] = UB[i, b]
+            FORCE[e, i] = OB[O_FORCE + i, b]
+        for c in range(ncpg):
+            for k in range(NLAY):
+                LAY[e, c, k] = LAYB[NLAY * c + k, b]
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _scratch(ny, ncpg, width):
+    """The scratch blocks of :func:`_loop_block` for ``width`` lanes."""
+    return (
+        np.empty((ny, width)),  # YB: the block's states
+        np.empty((ny, width)),  # F: derivative
+        np.empty((ny, width)),  # K1
+        np.empty((ny, width)),  # Y2: stage-2 state, then k2
+        np.empty((ny, width)),  # R
+        np.empty((ny, width)),  # YP: the states at the substep start
+        np.empty((16, width)),  # UB: excitations
+        np.empty((NOUT, width)),  # OB: body outputs
+        np.empty((32, width)),  # JD: CE-velocity Jacobians
+        np.empty((NWORK, width)),  # WS: body work block
+        np.empty(width),  # BAD
+        np.empty(width),  # ACC: finiteness accumulator of the substep
+        np.empty(width, dtype=np.bool_),  # RUN: lane still running
+        np.empty(width),  # TB: times
+        np.empty(width),  # TP: times at the substep start
+        np.empty((65, width)),  # MODS
+        np.empty((max(ncpg, 1), width)),  # HOLD
+        np.empty((NLAY * max(ncpg, 1), width)),  # LAYB
+        np.empty((5 * max(ncpg, 1), width)),  # MV: MLR values (4 per CPG), then the sensory inputs (1 per CPG)
+        np.empty(width, dtype=np.bool_),  # CONSTC: the lane's commands are constant in time
+    )
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _check_delays(DELAY, hl):
+    for e in range(DELAY.shape[0]):
+        if DELAY[e] < 0 or DELAY[e] >= hl:
+            return e
+    return -1
 
 
 @nb.njit(cache=True, error_model="numpy")
 def loop_run(
     Y, T, h, nsub, CMD, PB, PC, jdof, wmap, GAIN, TONIC, TAMP, TFREQ, TPHASE, DELAY, HIST, HPOS, U, LAY, FORCE, STATUS
 ):
-    """Advance every environment ``e`` by ``nsub`` ROS2 substeps of ``h`` seconds, in place.
+    """Advance every environment ``e`` by ``nsub`` ROS2 substeps of ``h`` seconds, in place, in blocks of LANES.
 
     Per env: ``Y[e]`` state, ``T[e]`` episode time (advanced), ``CMD[e]`` packed MLR commands (n_cpg, L), the
     modifier rows, ``HIST[e]`` the joint-angle ring buffer (n_cpg, L_hist) with write position ``HPOS[e]``.
@@ -89,76 +300,32 @@ def loop_run(
 
     Returns -1, or (advancing nothing) the first env whose sensory delay is outside [0, L_hist).
     """
+    bad = _check_delays(DELAY, HIST.shape[2])
+    if bad >= 0:
+        return bad
     n = Y.shape[0]
-    ny = Y.shape[1]
-    ncpg = jdof.shape[0]
-    hl = HIST.shape[2]
-    for e in range(n):
-        if DELAY[e] < 0 or DELAY[e] >= hl:
-            return e
+    S = _scratch(Y.shape[1], jdof.shape[0], LANES)
     cmd = CMD.reshape(-1)
-    cl = CMD.shape[2]
     pc = PC.reshape(-1)
-    npc = PC.shape[2]
-    F = np.empty((1, ny))
-    K1 = np.empty((1, ny))
-    Y2 = np.empty((1, ny))
-    R = np.empty((1, ny))
-    yprev = np.empty(ny)
-    out = np.empty((1, NOUT))
-    jd = np.empty(32)
-    ws = np.empty(NWORK)
-    hold = np.empty(ncpg)
-    mods = (GAIN, TONIC, TAMP, TFREQ, TPHASE)
-    for e in range(n):
-        STATUS[e] = 0
-        d = DELAY[e]
-        use_hold = d > 0
-        for c in range(ncpg):  # the delayed angles as of now (also used when nsub = 0)
-            hold[c] = HIST[e, c, (HPOS[e] - d + hl) % hl]
-        # Evaluations 2s and 2s + 1 are the two ROS2 stages of substep s; evaluation 2 nsub gives the outputs at
-        # the final state (its derivative is discarded). One call site, so that the inlined model is compiled once.
-        last = 2 * nsub
-        t = T[e]
-        k = 0
-        while k <= last:
-            second = k % 2 == 1
-            if not second and k < last:  # start of substep k // 2
-                t = T[e]
-                for c in range(ncpg):  # sensory history (delay line), sampled at the substep start
-                    HIST[e, c, HPOS[e]] = Y[e, jdof[c]]
-                    hold[c] = HIST[e, c, (HPOS[e] - d + hl) % hl]
-                HPOS[e] = (HPOS[e] + 1) % hl
-                for i in range(ny):
-                    yprev[i] = Y[e, i]
-            src = Y2 if second else Y
-            st = loop_deriv(src, 0 if second else e, t + h if second else T[e], e, cmd, cl, PB, pc, npc, jdof, wmap,
-                            mods, hold, use_hold, F, jd, k < last and not second, U, LAY, out, ws)  # fmt: skip
-            if k == last:
-                break
-            if st == 0 and not second:
-                ros2_solve_body(F, 0, K1, 0, jd, PB, h)
-                for i in range(NB, ny):
-                    K1[0, i] = F[0, i]
-                for i in range(ny):
-                    Y2[0, i] = Y[e, i] + h * K1[0, i]
-            elif st == 0:
-                for i in range(ny):
-                    R[0, i] = F[0, i] - 2.0 * K1[0, i]
-                ros2_solve_body(R, 0, Y2, 0, jd, PB, h)
-                for i in range(NB, ny):
-                    Y2[0, i] = R[0, i]
-                for i in range(ny):
-                    Y[e, i] += h * (1.5 * K1[0, i] + 0.5 * Y2[0, i])
-                T[e] = t + h
-            if st != 0 or (second and not row_finite(Y, e, ny)):
-                for i in range(ny):
-                    Y[e, i] = yprev[i]
-                T[e] = t
-                STATUS[e] = 1 + k // 2
-                k = last  # the outputs at the last finite state
-                continue
-            k += 1
-        for i in range(16):
-            FORCE[e, i] = out[0, O_FORCE + i]
+    for e0 in range(0, n, LANES):
+        _loop_block(Y, T, h, nsub, cmd, CMD.shape[2], PB, pc, PC.shape[2], jdof, wmap, GAIN, TONIC, TAMP, TFREQ,
+                    TPHASE, DELAY, HIST, HPOS, U, LAY, FORCE, STATUS, e0, min(LANES, n - e0), S)  # fmt: skip
+    return -1
+
+
+@nb.njit(cache=True, error_model="numpy")
+def loop_run1(
+    Y, T, h, nsub, CMD, PB, PC, jdof, wmap, GAIN, TONIC, TAMP, TFREQ, TPHASE, DELAY, HIST, HPOS, U, LAY, FORCE, STATUS
+):
+    """:func:`loop_run` one environment at a time (the lane count is the constant 1: scalar code, the faster
+    choice for a single environment; bit-identical results)."""
+    bad = _check_delays(DELAY, HIST.shape[2])
+    if bad >= 0:
+        return bad
+    S = _scratch(Y.shape[1], jdof.shape[0], 1)
+    cmd = CMD.reshape(-1)
+    pc = PC.reshape(-1)
+    for e in range(Y.shape[0]):
+        _loop_block(Y, T, h, nsub, cmd, CMD.shape[2], PB, pc, PC.shape[2], jdof, wmap, GAIN, TONIC, TAMP, TFREQ,
+                    TPHASE, DELAY, HIST, HPOS, U, LAY, FORCE, STATUS, e, 1, S)  # fmt: skip
     return -1

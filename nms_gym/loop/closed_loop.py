@@ -134,7 +134,8 @@ class ClosedLoop:
         Raises:
             ValueError: a sensory delay outside [0, HIST_LEN) substeps (the delay line would wrap around).
         """
-        bad = K.loop_run(
+        run = K.loop_run1 if state.y.shape[0] == 1 else K.loop_run  # (bit-identical; scalar code for one)
+        bad = run(
             state.y, state.t, self.h, nsub, np.ascontiguousarray(packed_commands), self.body.packed, self.pc,
             self.jdof, self.wmap,
             mods.mn_gain, mods.u_tonic, mods.tremor_amp, mods.tremor_freq, mods.tremor_phase, mods.sensor_delay,

@@ -31,6 +31,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike
 
+from nms_gym._vmath import vlogistic, vtanh
 from nms_gym.neural.params import (
     C_ALPHA_MLR,
     C_HEADER,
@@ -116,17 +117,13 @@ MN_DIVISOR = 2.0
 """(n + 1) of the MN input with n = 1 sensory input (the author's "/2")."""
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def logistic(x: float) -> float:
-    """σ(x) = 1/(1 + e^(−x)), evaluated without overflow for large |x|."""
-    if x >= 0.0:
-        z = math.exp(-x)
-        return 1.0 / (1.0 + z)
-    z = math.exp(x)
-    return z / (1.0 + z)
+    """σ(x) = 1/(1 + e^(−x)) without overflow for large |x| (branch-free: :func:`nms_gym._vmath.vlogistic`)."""
+    return vlogistic(x)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def rg_rates(
     v_f: float, q_f: float, v_e: float, q_e: float, i_F: float, i_E: float, sigma_s: float, p: np.ndarray, o: int
 ) -> tuple[float, float, float, float]:
@@ -137,15 +134,14 @@ def rg_rates(
     a_f = p[o + P_A_F]
     g = p[o + P_SIGMA_F] / a_f
     e_s = p[o + P_E_S]
-    w = p[o + P_RECIP_WEIGHT]
-    if w != 0.0:
-        k = p[o + P_RECIP_SLOPE_K]
-        i_F = i_F - w * logistic(v_e / k)
-        i_E = i_E - w * logistic(v_f / k)
+    w = p[o + P_RECIP_WEIGHT]  # reciprocal inhibition (w = 0: none; computed anyway, so that lane loops vectorise)
+    k = p[o + P_RECIP_SLOPE_K]
+    i_F = i_F - w * logistic(v_e / k)
+    i_E = i_E - w * logistic(v_f / k)
     return (
-        -(v_f - a_f * math.tanh(g * v_f) + q_f - i_F) / tau_m,
+        -(v_f - a_f * vtanh(g * v_f) + q_f - i_F) / tau_m,
         (-q_f + sigma_s * (v_f - e_s)) / tau_s,
-        -(v_e - a_f * math.tanh(g * v_e) + q_e - i_E) / tau_m,
+        -(v_e - a_f * vtanh(g * v_e) + q_e - i_E) / tau_m,
         (-q_e + sigma_s * (v_e - e_s)) / tau_s,
     )
 
@@ -167,7 +163,7 @@ def cpg_derivative(y: np.ndarray, i_F: float, i_E: float, sigma_s: float, p: np.
     dy[0], dy[1], dy[2], dy[3] = rg_rates(y[0], y[1], y[2], y[3], i_F, i_E, sigma_s, p, 0)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def pf_output(v: float, alpha_mlr: float, theta_mlr: float, p: np.ndarray, o: int) -> float:
     """One pattern-formation neuron: σ(α·α_MLR·(w_rg_pf·V − (θ + θ_MLR))), parameters at ``p[o:]``."""
     gain = p[o + P_PF_ALPHA] * alpha_mlr
@@ -175,7 +171,7 @@ def pf_output(v: float, alpha_mlr: float, theta_mlr: float, p: np.ndarray, o: in
     return logistic(gain * (p[o + P_W_RG_PF] * v / PF_DIVISOR - thr))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def mn_output(pf: float, sn: float, p: np.ndarray, o: int) -> float:
     """One motoneuron: σ(α_MN·((w_pf_mn·PF + w_sn_mn·SN)/2 − θ_MN)) clipped to [0, 1], parameters at ``p[o:]``."""
     drive = (p[o + P_W_PF_MN] * pf + p[o + P_W_SN_MN] * sn) / MN_DIVISOR
@@ -210,7 +206,7 @@ def cpg_layers(
     out[3] = mn_output(pf_e, sn_E, p, 0)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def sn_output(phi: float, alpha: float, theta: float) -> float:
     """One sensory neuron: σ(α·(φ − θ)) for the joint angle ``phi`` (rad)."""
     return logistic(alpha * (phi - theta))
@@ -227,13 +223,12 @@ def sensory(phi: float, p: np.ndarray, out2: np.ndarray) -> None:
     out2[1] = sn_output(phi, p[P_SN_ALPHA_E], p[P_SN_THETA_E])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def kick_currents(t: float, i_inj: float, p: np.ndarray, o: int) -> tuple[float, float]:
     """:func:`injected_currents` with the packed parameters at ``p[o:]``."""
     onset = p[o + P_KICK_ONSET]
-    kick = 0.0
-    if t >= onset and t < onset + p[o + P_KICK_WIDTH]:
-        kick = p[o + P_KICK_AMPLITUDE]
+    on = (t >= onset) & (t < onset + p[o + P_KICK_WIDTH])  # (no branch: lane loops vectorise)
+    kick = p[o + P_KICK_AMPLITUDE] if on else 0.0
     return i_inj + kick, -i_inj - kick
 
 
@@ -275,6 +270,19 @@ def mlr_values(t: float, c: np.ndarray, o: int) -> tuple[float, float, float, fl
     theta = _step_lookup(t, c[o + C_THETA_MLR], c, start, n_theta)
     i_inj = i0 + c[o + C_I_AMPLITUDE] * math.sin(2.0 * math.pi * c[o + C_I_FREQUENCY] * t + c[o + C_I_PHASE])
     return i_inj, sigma_s, alpha, theta
+
+
+@numba.njit(cache=True, inline="always")
+def mlr_constant(c: np.ndarray, o: int) -> bool:
+    """Whether the packed command at ``c[o:]`` is constant in time (no steps, no sinusoid): then
+    :func:`mlr_values` returns the same values at every ``t``, and callers may evaluate it once."""
+    return (
+        c[o + C_N_I0_STEPS] == 0.0
+        and c[o + C_N_SIGMA_STEPS] == 0.0
+        and c[o + C_N_ALPHA_STEPS] == 0.0
+        and c[o + C_N_THETA_STEPS] == 0.0
+        and c[o + C_I_AMPLITUDE] == 0.0
+    )
 
 
 @numba.njit(cache=True)
