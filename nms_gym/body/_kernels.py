@@ -129,6 +129,8 @@ PT_DOFS_H = _joint_only(PT_DOFS)
 PT_NDOF_H = (PT_DOFS_H >= 0).sum(axis=1).astype(np.int64)
 CONTACT_POINTS = np.array([0, 7, 8, 9, 12, 13, 10, 11, 14, 15], dtype=np.int64)  # safety points, then heel/toe
 STICK_POINTS = np.array([0, 7, 8, 9, 10, 11, 12, 13, 14, 15], dtype=np.int64)
+PT_VEL = np.isin(np.arange(NPOINTS), CONTACT_POINTS)  # points whose velocity is needed (contact friction, damping)
+PT_ACC = np.arange(NPOINTS) < NSEG  # points whose Jdot qdot is needed (the body centres of mass)
 
 
 def _jacobian_rows() -> tuple[np.ndarray, int]:
@@ -255,12 +257,14 @@ def _muscle_lanes(X, U, P, OUT, JD, want_jd, WS, nl):
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
-def _dyn_lanes_impl(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl):
+def _dyn_lanes_impl(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl, full):
     """gait2de at the ``nl`` states in columns ``0 .. nl-1`` ("lanes") of the blocks: X (≥50, ·) states,
     U (16, ·) excitations, MM (9, ·) loads (read only if ``has_M``), OUT (98, ·) outputs, JD (32, ·) CE-velocity
     Jacobians (if ``want_jd``: JD[i] = d(Lcedot_i)/dLce_i in 1/s, JD[16+i] = d(Lcedot_i)/dLm_i in 1/(m s)),
     WS (NWORK, ·) work block, BAD (·): 0 where the lane's inputs are finite, NaN where not (the lane's outputs are
-    then meaningless). Every stage is a loop over the lanes, which LLVM vectorises (no calls, selects only).
+    then meaningless). ``full`` False: only the muscle outputs (SEE forces, CE velocities, activation rates) and the
+    joint moments are written (the rest of OUT is left as it was). Every stage is a loop over the lanes, which LLVM
+    vectorises (no calls, selects only).
     """
     fixed = P[S_FIXED] != 0.0
     # ---- inputs ------------------------------------------------------------------------------------------------
@@ -310,6 +314,8 @@ def _dyn_lanes_impl(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl):
         for b0 in range(nl):
             b = nb.uint64(b0)
             OUT[O_MOM + j, b] = WS[W_MOM + j, b]
+    if not full:  # the muscle outputs only (SEE forces, CE velocities, activation rates, joint moments)
+        return
 
     # ---- kinematics ------------------------------------------------------------------------------------------
     for k in range(NSEG):
@@ -356,22 +362,52 @@ def _dyn_lanes_impl(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl):
                 break
             pa = P[OFF_PA + p * NSEG + k]
             pb = P[OFF_PB + p * NSEG + k]
-            for b0 in range(nl):
-                b = nb.uint64(b0)
-                cs = WS[W_CS + k, b]
-                sn = WS[W_SN + k, b]
-                rx = pa * cs - pb * sn
-                ry = pa * sn + pb * cs
-                WS[W_RX, b] = rx
-                WS[W_RY, b] = ry
-                WS[rp, b] += rx
-                WS[rp + 1, b] += ry
-                dp = WS[W_DPHI + k, b]
-                WS[rv, b] -= ry * dp
-                WS[rv + 1, b] += rx * dp
-                dp2 = dp * dp
-                WS[ra, b] -= rx * dp2
-                WS[ra + 1, b] -= ry * dp2
+            if PT_VEL[p] and PT_ACC[p]:
+                for b0 in range(nl):
+                    b = nb.uint64(b0)
+                    cs = WS[W_CS + k, b]
+                    sn = WS[W_SN + k, b]
+                    rx = pa * cs - pb * sn
+                    ry = pa * sn + pb * cs
+                    WS[W_RX, b] = rx
+                    WS[W_RY, b] = ry
+                    WS[rp, b] += rx
+                    WS[rp + 1, b] += ry
+                    dp = WS[W_DPHI + k, b]
+                    WS[rv, b] -= ry * dp
+                    WS[rv + 1, b] += rx * dp
+                    dp2 = dp * dp
+                    WS[ra, b] -= rx * dp2
+                    WS[ra + 1, b] -= ry * dp2
+            elif PT_VEL[p]:  # (the same statements without the ones nothing reads)
+                for b0 in range(nl):
+                    b = nb.uint64(b0)
+                    cs = WS[W_CS + k, b]
+                    sn = WS[W_SN + k, b]
+                    rx = pa * cs - pb * sn
+                    ry = pa * sn + pb * cs
+                    WS[W_RX, b] = rx
+                    WS[W_RY, b] = ry
+                    WS[rp, b] += rx
+                    WS[rp + 1, b] += ry
+                    dp = WS[W_DPHI + k, b]
+                    WS[rv, b] -= ry * dp
+                    WS[rv + 1, b] += rx * dp
+            else:
+                for b0 in range(nl):
+                    b = nb.uint64(b0)
+                    cs = WS[W_CS + k, b]
+                    sn = WS[W_SN + k, b]
+                    rx = pa * cs - pb * sn
+                    ry = pa * sn + pb * cs
+                    WS[W_RX, b] = rx
+                    WS[W_RY, b] = ry
+                    WS[rp, b] += rx
+                    WS[rp + 1, b] += ry
+                    dp = WS[W_DPHI + k, b]
+                    dp2 = dp * dp
+                    WS[ra, b] -= rx * dp2
+                    WS[ra + 1, b] -= ry * dp2
             for cc in range(4):
                 j = chain[k, cc]
                 if j < 0:
@@ -536,15 +572,15 @@ def _dyn_lanes_impl(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl):
 # does not track dependencies between files: after editing the implementation, clear the caches
 # (`make clean-cache`) or callers in other modules keep an inlined old copy.
 @nb.njit(cache=True, error_model="numpy")
-def dyn_lanes(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl):
+def dyn_lanes(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl, full=True):
     """:func:`_dyn_lanes_impl` on ``nl`` lanes (vectorised)."""
-    _dyn_lanes_impl(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl)
+    _dyn_lanes_impl(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl, full)
 
 
 @nb.njit(cache=True, error_model="numpy")
-def dyn_lane1(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD):
+def dyn_lane1(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, full=True):
     """:func:`_dyn_lanes_impl` on lane 0 only (scalar code)."""
-    _dyn_lanes_impl(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, 1)
+    _dyn_lanes_impl(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, 1, full)
 
 
 @nb.njit(cache=True, error_model="numpy")

@@ -32,7 +32,7 @@ NLAY = 6  # recorded layer outputs per CPG: PF_F, PF_E, MN_F, MN_E, SN_F, SN_E
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
 def _loop_deriv(YS, TS, tshift, e0, nl, CMD, cl, PB, PC, npc, jdof, wmap, tremor, MODS, HOLD, DELAY, DY, JD,
-                want_jd, UB, LAYB, OB, WS, BAD, MV, CONSTC):  # fmt: skip
+                want_jd, UB, LAYB, OB, WS, BAD, MV, CONSTC, full):  # fmt: skip
     """Derivative ``DY`` of the combined states ``YS`` of lanes ``0 .. nl-1`` (environments ``e0 ..``) at times
     ``TS + tshift``; also fills their excitations ``UB``, layer outputs ``LAYB`` (row ``6 c + k``) and body
     outputs ``OB``. ``BAD``: NaN where a lane's body input was non-finite.
@@ -42,6 +42,8 @@ def _loop_deriv(YS, TS, tshift, e0, nl, CMD, cl, PB, PC, npc, jdof, wmap, tremor
     ``[gain (16) | tonic (16) | tremor amplitude (16) | tremor phase (16) | tremor frequency (1)]``; ``tremor``:
     whether any lane has a tremor amplitude. ``HOLD`` (n_cpg, lanes): the delayed joint angles, read by the sensory
     neurons of lanes whose ``DELAY`` is positive (the others read the joint angle in the state). ``MV``: scratch.
+    ``full`` False (the outputs at the final state): excitations, layer outputs and the body's muscle outputs only;
+    DY is not written.
     """
     ncpg = jdof.shape[0]
     # MLR commands: per lane, scalar (step schedules are lookups); constant commands were evaluated at the block
@@ -115,9 +117,11 @@ def _loop_deriv(YS, TS, tshift, e0, nl, CMD, cl, PB, PC, npc, jdof, wmap, tremor
                 v = (v + amp * s) if amp != 0.0 else v
             UB[i, b] = min(max(v, 0.0), 1.0)
     if nl == 1:
-        dyn_lane1(YS, UB, UB, False, PB, OB, JD, want_jd, WS, BAD)
+        dyn_lane1(YS, UB, UB, False, PB, OB, JD, want_jd, WS, BAD, full)
     else:
-        dyn_lanes(YS, UB, UB, False, PB, OB, JD, want_jd, WS, BAD, nl)
+        dyn_lanes(YS, UB, UB, False, PB, OB, JD, want_jd, WS, BAD, nl, full)
+    if not full:
+        return
     for i in range(NB):
         for b0 in range(nl):
             b = lane(b0)
@@ -171,7 +175,7 @@ def _loop_block(Y, T, h, nsub, CMD, cl, PB, PC, npc, jdof, wmap, GAIN, TONIC, TA
         second = k % 2 == 1
         if k == last:
             _loop_deriv(YB, TB, 0.0, e0, nl, CMD, cl, PB, PC, npc, jdof, wmap, tremor, MODS, HOLD, DELAY, F, JD, False,
-                        UB, LAYB, OB, WS, BAD, MV, CONSTC)  # fmt: skip
+                        UB, LAYB, OB, WS, BAD, MV, CONSTC, False)  # fmt: skip
             break
         if not second:  # substep start
             for b in range(nl):  # sensory history (delay line), sampled at the substep start, for running lanes
@@ -189,13 +193,14 @@ def _loop_block(Y, T, h, nsub, CMD, cl, PB, PC, npc, jdof, wmap, GAIN, TONIC, TA
             for b0 in range(nl):
                 b = lane(b0)
                 TP[b] = TB[b]
-                ACC[b] = 0.0  # stays 0 while the substep's inputs and result are finite (x * 0 is NaN for inf, NaN)
+                for r in range(4):  # stay 0 while the substep's inputs and result are finite (x * 0 is NaN for
+                    ACC[r, b] = 0.0  # inf and NaN); four partial sums: four short dependency chains per lane
         # stage 1 at (t, y); stage 2 at (t + h, y + h k1)
         _loop_deriv(Y2 if second else YB, TP, h if second else 0.0, e0, nl, CMD, cl, PB, PC, npc, jdof, wmap, tremor,
-                    MODS, HOLD, DELAY, F, JD, not second, UB, LAYB, OB, WS, BAD, MV, CONSTC)  # fmt: skip
+                    MODS, HOLD, DELAY, F, JD, not second, UB, LAYB, OB, WS, BAD, MV, CONSTC, True)  # fmt: skip
         for b0 in range(nl):
             b = lane(b0)
-            ACC[b] += BAD[b]
+            ACC[0, b] += BAD[b]
         if not second:  # k1 = W^-1 f(t, y) (body rows), f (neural rows); Y2 = y + h k1
             ros2_solve_lanes(F, K1, JD, PB, h, nl)
             for i in range(NB, ny):
@@ -222,13 +227,13 @@ def _loop_block(Y, T, h, nsub, CMD, cl, PB, PC, npc, jdof, wmap, GAIN, TONIC, TA
                 b = lane(b0)
                 yn = YB[i, b] + h * (1.5 * K1[i, b] + 0.5 * Y2[i, b])
                 YB[i, b] = yn
-                ACC[b] += yn * 0.0
+                ACC[i & 3, b] += yn * 0.0
         for b0 in range(nl):
             b = lane(b0)
             TB[b] = TP[b] + h
         # lanes that failed now stop (status = 1 + substep); stopped lanes stay at their last finite state
         for b in range(nl):
-            if RUN[b] and ACC[b] != 0.0:
+            if RUN[b] and (ACC[0, b] + ACC[1, b]) + (ACC[2, b] + ACC[3, b]) != 0.0:
                 RUN[b] = False
                 STATUS[e0 + b] = 1 + s
                 nstop += 1
@@ -266,7 +271,7 @@ def _scratch(ny, ncpg, width):
         np.empty((32, width)),  # JD: CE-velocity Jacobians
         np.empty((NWORK, width)),  # WS: body work block
         np.empty(width),  # BAD
-        np.empty(width),  # ACC: finiteness accumulator of the substep
+        np.empty((4, width)),  # ACC: finiteness accumulators of the substep
         np.empty(width, dtype=np.bool_),  # RUN: lane still running
         np.empty(width),  # TB: times
         np.empty(width),  # TP: times at the substep start
