@@ -1,9 +1,11 @@
-"""Compiled gait2de kernels (numba). One implementation of the model, called per state.
+"""Compiled gait2de kernels (numba). One implementation of the model, written over lanes.
 
-Everything the model computes is in :func:`dyn_core` (one state, addressed as a row of 2-D arrays);
-:func:`dyn_one` calls it on one state, :func:`dyn_batch` loops it over a leading batch axis, and the integrators
-in :mod:`nms_gym.body.integrate` and the closed loop call it per stage. Parameters arrive as the
-flat vector built by :meth:`Gait2deParams.pack` (index constants in :mod:`nms_gym.body.params`).
+Everything the model computes is in :func:`_dyn_lanes_impl`: the states of a block are the columns ("lanes") of
+2-D arrays (one row per state entry), and every stage is a loop over the lanes, which LLVM vectorises.
+:func:`dyn_lanes` compiles it for a run-time lane count (blocks of :data:`LANES` states), :func:`dyn_lane1` for one
+lane (scalar code); :func:`dyn_one`, :func:`dyn_batch`, the integrators in :mod:`nms_gym.body.integrate` and the
+closed loop call those two. Parameters arrive as the flat vector built by :meth:`Gait2deParams.pack` (index
+constants in :mod:`nms_gym.body.params`).
 
 Output buffer layout (98): xdot[0:50], grf[50:56], stick[56:76], muscle forces[76:92] (N),
 joint moments[92:98] (N m).
