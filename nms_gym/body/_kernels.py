@@ -636,6 +636,46 @@ def dyn_batch(X, U, MM, has_M, P, OUT, jd, want_jd):
     return first
 
 
+@nb.njit(cache=True, error_model="numpy")
+def equilibrium_lce_batch(X, U, P, lo0, hi0, niter, LCE):
+    """Normalised CE lengths LCE (n, 16) at which every muscle of the states X (n, 50) is isometric (its Lce rows
+    are ignored), with excitations U (n, 16): bisection of dLce/dt = 0 on [lo0, hi0] (``niter`` halvings; dLce/dt
+    decreases through zero as Lce grows). In blocks of LANES states, evaluating only the muscles."""
+    n = X.shape[0]
+    xb = np.empty((50, LANES))
+    ub = np.empty((16, LANES))
+    mb = np.zeros((9, LANES))
+    ob = np.empty((NOUT, LANES))
+    jdb = np.empty((32, LANES))
+    ws = np.empty((NWORK, LANES))
+    bad = np.empty(LANES)
+    lo = np.empty((16, LANES))
+    hi = np.empty((16, LANES))
+    for e0 in range(0, n, LANES):
+        nl = min(LANES, n - e0)
+        for b in range(nl):
+            for i in range(50):
+                xb[i, b] = X[e0 + b, i]
+            for i in range(16):
+                ub[i, b] = U[e0 + b, i]
+                lo[i, b] = lo0
+                hi[i, b] = hi0
+        for _ in range(niter):
+            for i in range(16):
+                for b in range(nl):
+                    xb[18 + i, b] = 0.5 * (lo[i, b] + hi[i, b])
+            dyn_lanes(xb, ub, mb, False, P, ob, jdb, False, ws, bad, nl, False)
+            for i in range(16):
+                for b in range(nl):
+                    mid = xb[18 + i, b]
+                    up = ob[18 + i, b] > 0.0
+                    lo[i, b] = mid if up else lo[i, b]
+                    hi[i, b] = hi[i, b] if up else mid
+        for b in range(nl):
+            for i in range(16):
+                LCE[e0 + b, i] = 0.5 * (lo[i, b] + hi[i, b])
+
+
 # ---- fixed-step integrators -----------------------------------------------------------------------------------
 ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
 METHOD_ROS2 = 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -146,20 +147,14 @@ class Gait2de:
         a = np.broadcast_to(np.asarray(a, dtype=np.float64), (*lead, layout.NMUS))
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(a))):
             raise ValueError("equilibrium_lce: q and a must be finite")
-        x = np.zeros((*lead, layout.NSTATES))
-        x[..., layout.Q] = q
-        x[..., layout.ACT] = a
-        u = np.ascontiguousarray(a)
-        lo = np.full((*lead, layout.NMUS), 0.1)
-        hi = np.full((*lead, layout.NMUS), 3.0)
+        x = np.zeros((math.prod(lead), layout.NSTATES))
+        x[:, layout.Q] = q.reshape(-1, layout.NDOF)
+        x[:, layout.ACT] = a.reshape(-1, layout.NMUS)
+        u = np.ascontiguousarray(a.reshape(-1, layout.NMUS))
+        lce = np.empty((x.shape[0], layout.NMUS))
         # dLce/dt decreases through zero as Lce grows (tendon slackens, PEE stretches)
-        for _ in range(70):
-            mid = 0.5 * (lo + hi)
-            x[..., layout.LCE] = mid
-            v = self.dynamics(x, u).xdot[..., layout.LCE]
-            lo = np.where(v > 0.0, mid, lo)
-            hi = np.where(v > 0.0, hi, mid)
-        return 0.5 * (lo + hi)
+        K.equilibrium_lce_batch(x, u, self.packed, 0.1, 3.0, 70, lce)
+        return lce.reshape(*lead, layout.NMUS)
 
     def initial_state(
         self, q: np.ndarray | None = None, qdot: np.ndarray | None = None, a: np.ndarray | float = 0.0
