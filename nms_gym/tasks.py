@@ -111,6 +111,11 @@ class SwingTrackingTask:
         self.change_time = np.full(n, np.inf)
         self._w = self.weights()
         self._alpha = self.dt / max(params.mean_tau, self.dt)  # running-mean update factor per control step
+        # what task_step reads besides (t, hip) and the step's inputs; the arrays are updated in place, never rebound
+        self.kernel_state = (
+            self.dt, self._alpha, self.hist, self.pos, self.filled, self.mean, self.prev, self.last_cross,
+            self.period_est, self.amp_est, self.target, self.target_next, self.change_time, self._w,
+        )  # fmt: skip
 
     def reset_rows(self, rows: np.ndarray, rngs: list[np.random.Generator], hip: np.ndarray) -> None:
         """Draw new targets for ``rows`` (one generator per row, in order) and clear their estimates."""
@@ -148,9 +153,9 @@ class SwingTrackingTask:
         self, t: np.ndarray, hip: np.ndarray, U: np.ndarray, driven: np.ndarray, action: np.ndarray,
         prev_action: np.ndarray, out: np.ndarray,
     ) -> None:  # fmt: skip
-        """:meth:`update` with the hip angle, then :meth:`reward_into` (the env's per-step path)."""
-        self.update(t, hip)
-        self.reward_into(U, driven, action, prev_action, out)
+        """:meth:`update` with the hip angle, then :meth:`reward_into` (the env's per-step path, one compiled call:
+        :func:`task_step`)."""
+        task_step(t, hip, U, driven, action, prev_action, out, *self.kernel_state)
 
     def reward_into(
         self, U: np.ndarray, driven: np.ndarray, action: np.ndarray, prev_action: np.ndarray, out: np.ndarray
@@ -228,3 +233,13 @@ def _update_estimates(
                 period_est[i] = tc - last_cross[i]
             last_cross[i] = tc
         prev[i] = hip[i]
+
+
+@nb.njit(cache=True, error_model="numpy")
+def task_step(t, hip, U, driven, action, prev_action, out, dt, alpha, hist, pos, filled, mean, prev, last_cross,
+              period_est, amp_est, target, target_next, change_time, w):  # fmt: skip
+    """:meth:`SwingTrackingTask.step_into` compiled: the estimates advanced with ``hip`` at times ``t``, then the reward
+    terms into ``out``; the arguments after ``out`` are the task's :attr:`SwingTrackingTask.kernel_state`."""
+    _update_estimates(t, hip, dt, alpha, hist, pos, filled, mean, prev, last_cross, period_est, amp_est, target,
+                      target_next, change_time)  # fmt: skip
+    _reward_terms(period_est, amp_est, target, U, driven, action, prev_action, w, out)

@@ -19,8 +19,10 @@ import numpy as np
 from ..body import layout
 from ..impairments import ImpairmentTarget, build_impairments
 from ..loop import ClosedLoop, LoopConfig, LoopModifiers
+from ..loop._kernels import write_commands
+from ..loop.closed_loop import COMMAND_COLUMNS
 from ..metrics import clinical_metrics
-from ..tasks import REWARD_TERMS, SwingTrackingTask, TaskParams
+from ..tasks import REWARD_TERMS, SwingTrackingTask, TaskParams, task_step
 from . import spec
 
 NEUTRAL_COMMAND = np.array([0.0, 10.0, 1.0, 0.0])  # i_inj, sigma_s, alpha_MLR, theta_MLR: the paper's constant command
@@ -33,10 +35,42 @@ TRACE_CAPACITY = 20_000  # control steps of hip angle kept per episode for the c
 
 
 @nb.njit(cache=True)
-def _count_and_record(steps: np.ndarray, trace: np.ndarray, hip: np.ndarray) -> None:
-    """steps += 1 and trace[i, min(steps, capacity)] = hip[i] for every row (one compiled call per step)."""
+def _commands_in(action, clipped, agent_command, command, packed, cols, pack):
+    """The step's inputs in one compiled call: ``clipped`` and ``agent_command`` from the (n, 4) ``action``
+    (:func:`spec.clip_and_map`), ``command[:, c] = agent_command`` for every CPG, and, if ``pack``, those commands
+    written into the packed commands (:func:`nms_gym.loop._kernels.write_commands`). Returns -1, or the first row
+    holding a non-finite action (then nothing is written)."""
+    bad = spec.clip_and_map(action, clipped, agent_command)
+    if bad >= 0:
+        return bad
+    for e in range(command.shape[0]):
+        for c in range(command.shape[1]):
+            for k in range(command.shape[2]):
+                command[e, c, k] = agent_command[e, k]
+    if pack:
+        write_commands(packed, command, cols)
+    return -1
+
+
+@nb.njit(cache=True)
+def _after_loop(status, failed, y, hip_col, t, U, driven, action, prev_action, terms, steps, trace, task_state):
+    """Everything after the closed loop in one compiled call: ``failed`` = status > 0, the task's estimates and
+    reward terms (:func:`nms_gym.tasks.task_step` with the task's ``kernel_state``), ``prev_action = action``, and
+    ``steps += 1`` with ``trace[i, min(steps, capacity)]`` = the hip angle ``y[i, hip_col]``."""
+    n = y.shape[0]
+    hip = np.empty(n)
+    for i in range(n):
+        failed[i] = status[i] > 0
+        hip[i] = y[i, hip_col]
+    dt, alpha, hist, pos, filled, mean, prev, last_cross, period_est, amp_est, target, target_next, change_time, w = (
+        task_state
+    )
+    task_step(t, hip, U, driven, action, prev_action, terms, dt, alpha, hist, pos, filled, mean, prev, last_cross,
+              period_est, amp_est, target, target_next, change_time, w)  # fmt: skip
     cap = trace.shape[1] - 1
-    for i in range(steps.shape[0]):
+    for i in range(n):
+        for k in range(action.shape[1]):
+            prev_action[i, k] = action[i, k]
         steps[i] += 1
         trace[i, min(steps[i], cap)] = hip[i]
 
@@ -169,23 +203,21 @@ class HipSwingEngine:
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (self.n, len(spec.ACTIONS)):
             raise ValueError(f"action: expected shape {(self.n, len(spec.ACTIONS))}, got {action.shape}")
-        if spec.clip_and_map(action, self._action, self.agent_command) >= 0:
+        impaired = bool(self.impairments)
+        if _commands_in(action, self._action, self.agent_command, self.command, self.cmd, COMMAND_COLUMNS,
+                        not impaired) >= 0:  # fmt: skip
             bad = np.argwhere(~np.isfinite(action))
             raise ValueError(f"action: non-finite values at {bad.tolist()} (expected finite numbers in [-1, 1])")
-        action = self._action
-        self.command[:] = self.agent_command[:, None, :]
-        if self.impairments:
+        st = self.state
+        if impaired:
             self.mods.reset()
             activity = np.clip(self.task.amp_est / ACTIVITY_REF_RAD, 0.0, 1.0)
             for imp in self.impairments:  # shapes fixed at construction, every row reset: the checks hold
-                imp.apply_checked_by_caller(self.state.t, self.command, self.mods, activity)
-        self.loop.write_commands(self.cmd, self.command)
-        self.loop.advance(self.state, self.cmd, self.mods, self.nsub)
-        np.greater(self.state.status, 0, out=self.failed)
-        hip = self.state.y[:, self.joints[0]]
-        self.task.step_into(self.state.t, hip, self.state.u, self._driven, action, self.prev_action, self._terms)
-        self.prev_action[:] = action
-        _count_and_record(self.steps, self.trace, hip)
+                imp.apply_checked_by_caller(st.t, self.command, self.mods, activity)
+            self.loop.write_commands(self.cmd, self.command)
+        self.loop.advance(st, self.cmd, self.mods, self.nsub)
+        _after_loop(st.status, self.failed, st.y, self.joints[0], st.t, st.u, self._driven, self._action,
+                    self.prev_action, self._terms, self.steps, self.trace, self.task.kernel_state)  # fmt: skip
         return self._term_views, self._terms[:, len(REWARD_TERMS)], self.failed.copy()
 
     # ------------------------------------------------------------------------------------------------------------
@@ -228,25 +260,25 @@ class HipSwingEngine:
         """:meth:`info` of one row (same keys, same order), as Python floats and (4,) command arrays: the single
         env's info, built without the per-row arrays."""
         st, task = self.state, self.task
-        y = st.y[row]
-        pe = float(task.period_est[row])
+        y, u, j = st.y, st.u, self.joints  # (ndarray.item: the cheapest scalar read; this runs every single-env step)
+        pe = task.period_est.item(row)
         info: dict[str, Any] = {
-            "time": float(st.t[row]),
-            "hip_angle": float(y[self.joints[0]]),
-            "knee_angle": float(y[self.joints[1]]),
-            "ankle_angle": float(y[self.joints[2]]),
+            "time": st.t.item(row),
+            "hip_angle": y.item(row, j[0]),
+            "knee_angle": y.item(row, j[1]),
+            "ankle_angle": y.item(row, j[2]),
             "command": self.agent_command[row].copy(),
             "effective_command": self.command[row, 0, :].copy(),
-            "excitation_flexor": float(st.u[row, self.flexor]),
-            "excitation_extensor": float(st.u[row, self.extensor]),
-            "target_period_s": float(task.target[row, 0]),
-            "target_amplitude_rad": float(task.target[row, 1]),
+            "excitation_flexor": u.item(row, self.flexor),
+            "excitation_extensor": u.item(row, self.extensor),
+            "target_period_s": task.target.item(row, 0),
+            "target_amplitude_rad": task.target.item(row, 1),
             "period_estimate_s": pe if math.isfinite(pe) else 0.0,
-            "amplitude_estimate_rad": float(task.amp_est[row]),
+            "amplitude_estimate_rad": task.amp_est.item(row),
         }
         if terms is not None:
             for k in REWARD_TERMS:
-                info[k] = float(terms[k][row])
+                info[k] = terms[k].item(row)
         for imp in self.impairments:
             for k, v in imp.state_info().items():
                 val = np.asarray(v)[row]

@@ -151,15 +151,15 @@ class HipSwingEnv(gym.Env):
             raise ValueError(f"action: expected shape (4,), got {a.shape}")
         terms, reward, terminated = self._engine.advance(a[None, :])  # validates finiteness
         info = self._engine.info_row(0, terms)
-        done = bool(terminated[0])
+        done = terminated.item(0)
         if done:
             info["failure"] = _failure(info["time"])
         max_steps = self._cfg.max_episode_steps
-        if done or (max_steps is not None and self._engine.steps[0] >= max_steps):
+        if done or (max_steps is not None and self._engine.steps.item(0) >= max_steps):
             info.update({f"clinical_{k}": v for k, v in self._engine.episode_metrics(0).items()})
         if self.render_mode == "human":
             self.render()
-        return self._engine.observation()[0], float(reward[0]), done, False, info
+        return self._engine.observation()[0], reward.item(0), done, False, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

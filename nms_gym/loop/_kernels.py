@@ -334,3 +334,12 @@ def loop_run1(
         _loop_block(Y, T, h, nsub, cmd, CMD.shape[2], PB, pc, PC.shape[2], jdof, wmap, GAIN, TONIC, TAMP, TFREQ,
                     TPHASE, DELAY, HIST, HPOS, U, LAY, FORCE, STATUS, e, 1, S)  # fmt: skip
     return -1
+
+
+@nb.njit(cache=True)
+def write_commands(buf, command, cols):
+    """``buf[e, c, cols[k]] = command[e, c, k]``: constant physical commands (n, n_cpg, 4) into packed commands."""
+    for e in range(command.shape[0]):
+        for c in range(command.shape[1]):
+            for k in range(cols.shape[0]):
+                buf[e, c, cols[k]] = command[e, c, k]

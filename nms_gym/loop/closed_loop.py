@@ -15,7 +15,7 @@ from .config import LoopConfig
 from .modifiers import LoopModifiers
 
 _STATE_FIELDS = ("y", "t", "hist", "hpos", "u", "layers", "forces", "status")
-_COMMAND_COLUMNS = np.array([C_I0, C_SIGMA_S, C_ALPHA_MLR, C_THETA_MLR])  # where write_commands puts the 4 values
+COMMAND_COLUMNS = np.array([C_I0, C_SIGMA_S, C_ALPHA_MLR, C_THETA_MLR])  # where write_commands puts the 4 values
 HIST_LEN = 256  # substeps of joint-angle history kept for the sensory delay line (0.256 s at 1 ms)
 
 
@@ -126,7 +126,9 @@ class ClosedLoop:
     @staticmethod
     def write_commands(buf: np.ndarray, command: np.ndarray) -> None:
         """Write constant physical commands (n, n_cpg, 4) = [i_inj, σs, α_MLR, θ_MLR] into a packed buffer."""
-        buf[..., _COMMAND_COLUMNS] = command
+        if command.shape != (*buf.shape[:2], 4):
+            raise ValueError(f"command: expected shape {(*buf.shape[:2], 4)}, got {command.shape}")
+        K.write_commands(buf, command, COMMAND_COLUMNS)
 
     def advance(self, state: LoopState, packed_commands: np.ndarray, mods: LoopModifiers, nsub: int) -> None:
         """Advance every loop by ``nsub`` substeps (in place). Failed rows get ``state.status > 0``.
