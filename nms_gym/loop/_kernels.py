@@ -20,6 +20,7 @@ import math
 import numba as nb
 import numpy as np
 
+from .._borrow import borrow
 from .._vmath import lane, vsincos
 from ..body._kernels import LANES, NOUT, NWORK, O_FORCE, dyn_lane1, dyn_lanes, ros2_solve_lanes
 from ..neural.cpg import kick_currents, mlr_constant, mlr_values, mn_output, pf_output, rg_rates, sn_output
@@ -134,6 +135,14 @@ def _loop_block(Y, T, h, nsub, CMD, cl, PB, PC, npc, jdof, wmap, GAIN, TONIC, TA
     """Advance environments ``e0 .. e0+nl-1`` by ``nsub`` substeps (see :func:`loop_run`); ``S``: the scratch
     blocks (:func:`_scratch`)."""
     YB, F, K1, Y2, R, YP, UB, OB, JD, WS, BAD, ACC, RUN, TB, TP, MODS, HOLD, LAYB, MV, CONSTC = S
+    # borrowed views (no reference counting, :mod:`nms_gym._borrow`): their owners, the scratch tuple S and the
+    # arguments, stay alive in the caller for the whole block
+    YB, F, K1, Y2, R, YP, UB, OB, JD, WS = (borrow(YB), borrow(F), borrow(K1), borrow(Y2), borrow(R), borrow(YP),
+                                            borrow(UB), borrow(OB), borrow(JD), borrow(WS))  # fmt: skip
+    BAD, ACC, RUN, TB, TP, MODS, HOLD, LAYB, MV, CONSTC = (borrow(BAD), borrow(ACC), borrow(RUN), borrow(TB),
+                                                          borrow(TP), borrow(MODS), borrow(HOLD), borrow(LAYB),
+                                                          borrow(MV), borrow(CONSTC))  # fmt: skip
+    CMD, PB, PC, jdof, wmap, DELAY = borrow(CMD), borrow(PB), borrow(PC), borrow(jdof), borrow(wmap), borrow(DELAY)
     ny = Y.shape[1]
     ncpg = jdof.shape[0]
     hl = HIST.shape[2]
