@@ -2,7 +2,8 @@
 
 numba counts references to every array a compiled function passes on: each argument of an inlined function and each
 array chosen at run time (``Y2 if second else YB``) is an atomic increment and decrement of the array's meminfo. In
-the one-environment closed loop that is about 40 atomic operations per model evaluation, 8 % of the whole loop.
+the one-environment closed loop that was about 40 atomic operations per model evaluation, 9 % of the whole loop
+(2.98 against 2.70 µs per substep).
 :func:`borrow` gives a view of the same data whose meminfo is null, for which numba's reference counting is a test of
 a null pointer. Use it only inside a compiled function, on arrays whose owners stay alive while the view is used
 (arguments of the function, or arrays it holds in a variable that it uses after the view), and never return such a
