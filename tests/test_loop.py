@@ -143,3 +143,17 @@ def test_sensor_delay_beyond_the_delay_line_is_rejected():
     assert np.all(st.status == 0) and not np.array_equal(st.y, ref.y)
     with pytest.raises(ValueError, match="t_end"):
         loop.simulate(float("nan"))
+
+
+def test_write_commands_puts_the_four_values_in_their_columns_and_checks_the_shape():
+    cl = ClosedLoop()
+    buf = cl.command_buffer(3)
+    cmd = np.arange(12.0).reshape(3, 1, 4) + 1.0
+    cl.write_commands(buf, cmd)
+    for e in range(3):
+        m = MLRCommand.for_params(cl.side_params[0][0])
+        packed = dataclasses.replace(m, i0=cmd[e, 0, 0], sigma_s=cmd[e, 0, 1], alpha_MLR=cmd[e, 0, 2],
+                                     theta_MLR=cmd[e, 0, 3]).pack()  # fmt: skip
+        np.testing.assert_array_equal(buf[e, 0, : len(packed)], packed)
+    with pytest.raises(ValueError, match="command: expected shape"):
+        cl.write_commands(buf, cmd[:, 0, :])

@@ -44,7 +44,7 @@ def _loop_deriv(YS, TS, tshift, e0, nl, CMD, cl, PB, PC, npc, jdof, wmap, tremor
     whether any lane has a tremor amplitude. ``HOLD`` (n_cpg, lanes): the delayed joint angles, read by the sensory
     neurons of lanes whose ``DELAY`` is positive (the others read the joint angle in the state). ``MV``: scratch.
     ``full`` False (the outputs at the final state): excitations, layer outputs and the body's muscle outputs only;
-    DY is not written.
+    the body rows of DY are not written.
     """
     ncpg = jdof.shape[0]
     # MLR commands: per lane, scalar (step schedules are lookups); constant commands were evaluated at the block
@@ -136,7 +136,8 @@ def _loop_block(Y, T, h, nsub, CMD, cl, PB, PC, npc, jdof, wmap, GAIN, TONIC, TA
     blocks (:func:`_scratch`)."""
     YB, F, K1, Y2, R, YP, UB, OB, JD, WS, BAD, ACC, RUN, TB, TP, MODS, HOLD, LAYB, MV, CONSTC = S
     # borrowed views (no reference counting, :mod:`nms_gym._borrow`): their owners, the scratch tuple S and the
-    # arguments, stay alive in the caller for the whole block
+    # arguments, must stay alive in the caller for the whole block (loop_run and loop_run1 hold S in a variable that
+    # they use again after each block; never pass a temporary _scratch(...) here)
     YB, F, K1, Y2, R, YP, UB, OB, JD, WS = (borrow(YB), borrow(F), borrow(K1), borrow(Y2), borrow(R), borrow(YP),
                                             borrow(UB), borrow(OB), borrow(JD), borrow(WS))  # fmt: skip
     BAD, ACC, RUN, TB, TP, MODS, HOLD, LAYB, MV, CONSTC = (borrow(BAD), borrow(ACC), borrow(RUN), borrow(TB),

@@ -125,7 +125,11 @@ class ClosedLoop:
 
     @staticmethod
     def write_commands(buf: np.ndarray, command: np.ndarray) -> None:
-        """Write constant physical commands (n, n_cpg, 4) = [i_inj, σs, α_MLR, θ_MLR] into a packed buffer."""
+        """Write constant physical commands (n, n_cpg, 4) = [i_inj, σs, α_MLR, θ_MLR] into a packed buffer.
+
+        Raises:
+            ValueError: ``command`` is not of shape (n, n_cpg, 4) for the buffer's n and n_cpg (no broadcasting).
+        """
         if command.shape != (*buf.shape[:2], 4):
             raise ValueError(f"command: expected shape {(*buf.shape[:2], 4)}, got {command.shape}")
         K.write_commands(buf, command, COMMAND_COLUMNS)

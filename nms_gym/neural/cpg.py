@@ -90,6 +90,7 @@ __all__ = [
     "kick_currents",
     "logistic",
     "mlr_at",
+    "mlr_constant",
     "mlr_values",
     "mn_output",
     "pf_output",
