@@ -364,52 +364,29 @@ def _dyn_lanes_impl(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl, full):
                 break
             pa = P[OFF_PA + p * NSEG + k]
             pb = P[OFF_PB + p * NSEG + k]
-            if PT_VEL[p] and PT_ACC[p]:
+            for b0 in range(nl):
+                b = nb.uint64(b0)
+                cs = WS[W_CS + k, b]
+                sn = WS[W_SN + k, b]
+                rx = pa * cs - pb * sn
+                ry = pa * sn + pb * cs
+                WS[W_RX, b] = rx
+                WS[W_RY, b] = ry
+                WS[rp, b] += rx
+                WS[rp + 1, b] += ry
+            if PT_VEL[p]:  # velocities and Jdot qdot only of the points whose value something reads
                 for b0 in range(nl):
                     b = nb.uint64(b0)
-                    cs = WS[W_CS + k, b]
-                    sn = WS[W_SN + k, b]
-                    rx = pa * cs - pb * sn
-                    ry = pa * sn + pb * cs
-                    WS[W_RX, b] = rx
-                    WS[W_RY, b] = ry
-                    WS[rp, b] += rx
-                    WS[rp + 1, b] += ry
                     dp = WS[W_DPHI + k, b]
-                    WS[rv, b] -= ry * dp
-                    WS[rv + 1, b] += rx * dp
-                    dp2 = dp * dp
-                    WS[ra, b] -= rx * dp2
-                    WS[ra + 1, b] -= ry * dp2
-            elif PT_VEL[p]:  # (the same statements without the ones nothing reads)
+                    WS[rv, b] -= WS[W_RY, b] * dp
+                    WS[rv + 1, b] += WS[W_RX, b] * dp
+            if PT_ACC[p]:
                 for b0 in range(nl):
                     b = nb.uint64(b0)
-                    cs = WS[W_CS + k, b]
-                    sn = WS[W_SN + k, b]
-                    rx = pa * cs - pb * sn
-                    ry = pa * sn + pb * cs
-                    WS[W_RX, b] = rx
-                    WS[W_RY, b] = ry
-                    WS[rp, b] += rx
-                    WS[rp + 1, b] += ry
-                    dp = WS[W_DPHI + k, b]
-                    WS[rv, b] -= ry * dp
-                    WS[rv + 1, b] += rx * dp
-            else:
-                for b0 in range(nl):
-                    b = nb.uint64(b0)
-                    cs = WS[W_CS + k, b]
-                    sn = WS[W_SN + k, b]
-                    rx = pa * cs - pb * sn
-                    ry = pa * sn + pb * cs
-                    WS[W_RX, b] = rx
-                    WS[W_RY, b] = ry
-                    WS[rp, b] += rx
-                    WS[rp + 1, b] += ry
                     dp = WS[W_DPHI + k, b]
                     dp2 = dp * dp
-                    WS[ra, b] -= rx * dp2
-                    WS[ra + 1, b] -= ry * dp2
+                    WS[ra, b] -= WS[W_RX, b] * dp2
+                    WS[ra + 1, b] -= WS[W_RY, b] * dp2
             for cc in range(4):
                 j = chain[k, cc]
                 if j < 0:
