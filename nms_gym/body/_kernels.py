@@ -660,8 +660,9 @@ METHOD_RK4 = 1
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
-def ros2_solve_lanes(R, Kk, JD, P, h, nl):
-    """Solve W k = r for the 50 body rows of ``nl`` lanes (r = R[:50], k = Kk[:50]), W = I - gamma h J_W.
+def ros2_solve_lanes(R, Kk, JD, P, h, nl, ny):
+    """Solve W k = r for rows ``0 .. ny-1`` (≥ 50: the body's, then any further explicit rows such as the closed
+    loop's neurons) of ``nl`` lanes (r = R[:ny], k = Kk[:ny]), W = I - gamma h J_W.
 
     J_W is zero except in the 16 CE-length rows, where it holds each muscle's own scalar derivatives (JD, from the
     model evaluation): d(Lcedot)/dLce (its stabilising, negative part) and d(Lcedot)/dLm times dLm/dq (the
@@ -672,7 +673,7 @@ def ros2_solve_lanes(R, Kk, JD, P, h, nl):
         for b0 in range(nl):
             b = nb.uint64(b0)
             Kk[i, b] = R[i, b]
-    for i in range(34, 50):
+    for i in range(34, ny):
         for b0 in range(nl):
             b = nb.uint64(b0)
             Kk[i, b] = R[i, b]
@@ -701,7 +702,7 @@ def _ros2_body_step(X, UT, iu0, iu1, MT, im, has_M, P, h, OUT, JD, K1, Y2, R, ub
     dyn_lane1(X, ub, mb, has_M, P, OUT, JD, True, ws, bad)
     if bad[0] != 0.0:
         return 1
-    ros2_solve_lanes(OUT, K1, JD, P, h, 1)
+    ros2_solve_lanes(OUT, K1, JD, P, h, 1, 50)
     for i in range(50):
         Y2[i, 0] = X[i, 0] + h * K1[i, 0]
     for i in range(16):
@@ -711,7 +712,7 @@ def _ros2_body_step(X, UT, iu0, iu1, MT, im, has_M, P, h, OUT, JD, K1, Y2, R, ub
         return 1
     for i in range(50):
         R[i, 0] = OUT[i, 0] - 2.0 * K1[i, 0]
-    ros2_solve_lanes(R, Y2, JD, P, h, 1)  # Y2 now holds k2
+    ros2_solve_lanes(R, Y2, JD, P, h, 1, 50)  # Y2 now holds k2
     for i in range(50):
         X[i, 0] += h * (1.5 * K1[i, 0] + 0.5 * Y2[i, 0])
     return 0

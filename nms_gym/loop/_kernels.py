@@ -212,11 +212,7 @@ def _loop_block(Y, T, h, nsub, CMD, cl, PB, PC, npc, jdof, wmap, GAIN, TONIC, TA
             b = lane(b0)
             ACC[0, b] += BAD[b]
         if not second:  # k1 = W^-1 f(t, y) (body rows), f (neural rows); Y2 = y + h k1
-            ros2_solve_lanes(F, K1, JD, PB, h, nl)
-            for i in range(NB, ny):
-                for b0 in range(nl):
-                    b = lane(b0)
-                    K1[i, b] = F[i, b]
+            ros2_solve_lanes(F, K1, JD, PB, h, nl, ny)  # (the neural rows are explicit: k1 = f)
             for i in range(ny):
                 for b0 in range(nl):
                     b = lane(b0)
@@ -227,11 +223,7 @@ def _loop_block(Y, T, h, nsub, CMD, cl, PB, PC, npc, jdof, wmap, GAIN, TONIC, TA
             for b0 in range(nl):
                 b = lane(b0)
                 R[i, b] = F[i, b] - 2.0 * K1[i, b]
-        ros2_solve_lanes(R, Y2, JD, PB, h, nl)
-        for i in range(NB, ny):
-            for b0 in range(nl):
-                b = lane(b0)
-                Y2[i, b] = R[i, b]
+        ros2_solve_lanes(R, Y2, JD, PB, h, nl, ny)
         for i in range(ny):
             for b0 in range(nl):
                 b = lane(b0)
