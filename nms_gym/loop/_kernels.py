@@ -32,6 +32,13 @@ NLAY = 6  # recorded layer outputs per CPG: PF_F, PF_E, MN_F, MN_E, SN_F, SN_E
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
+def _mlr_into(MV, c, b, t, CMD, o):
+    """Rows ``4 c .. 4 c + 3`` of lane ``b`` of ``MV`` = (i_inj, σs, α_MLR, θ_MLR) of the packed command at
+    ``CMD[o:]`` at time ``t``."""
+    MV[4 * c, b], MV[4 * c + 1, b], MV[4 * c + 2, b], MV[4 * c + 3, b] = mlr_values(t, CMD, o)
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _loop_deriv(YS, TS, tshift, e0, nl, CMD, cl, PB, PC, npc, jdof, wmap, tremor, MODS, HOLD, DELAY, DY, JD,
                 want_jd, UB, LAYB, OB, WS, BAD, MV, CONSTC, full):  # fmt: skip
     """Derivative ``DY`` of the combined states ``YS`` of lanes ``0 .. nl-1`` (environments ``e0 ..``) at times
@@ -53,11 +60,7 @@ def _loop_deriv(YS, TS, tshift, e0, nl, CMD, cl, PB, PC, npc, jdof, wmap, tremor
         if not CONSTC[b]:
             t = TS[b] + tshift
             for c in range(ncpg):
-                i_inj, sigma_s, alpha, theta = mlr_values(t, CMD, ((e0 + b) * ncpg + c) * cl)
-                MV[4 * c, b] = i_inj
-                MV[4 * c + 1, b] = sigma_s
-                MV[4 * c + 2, b] = alpha
-                MV[4 * c + 3, b] = theta
+                _mlr_into(MV, c, b, t, CMD, ((e0 + b) * ncpg + c) * cl)
     # sensory inputs: the delayed joint angle where a lane has a delay
     for c in range(ncpg):
         jc = jdof[c]
@@ -171,11 +174,7 @@ def _loop_block(Y, T, h, nsub, CMD, cl, PB, PC, npc, jdof, wmap, GAIN, TONIC, TA
         CONSTC[b] = const
         if const:  # the same values at every time
             for c in range(ncpg):
-                i_inj, sigma_s, alpha, theta = mlr_values(0.0, CMD, (e * ncpg + c) * cl)
-                MV[4 * c, b] = i_inj
-                MV[4 * c + 1, b] = sigma_s
-                MV[4 * c + 2, b] = alpha
-                MV[4 * c + 3, b] = theta
+                _mlr_into(MV, c, b, 0.0, CMD, (e * ncpg + c) * cl)
     # Evaluations 2s and 2s + 1 are the two ROS2 stages of substep s; evaluation 2 nsub gives the outputs at the
     # final state (its derivative is discarded). One call site, so that the inlined model is compiled once.
     nstop = 0
