@@ -580,30 +580,37 @@ def dyn_one(x, u, M, has_M, P, out, jd, want_jd):
     return 0 if bad[0] == 0.0 else 1
 
 
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _block_scratch():
+    """The blocks of one :func:`dyn_lanes` call on LANES states: (X, U, M (zeros), OUT, JD, WS, BAD)."""
+    return (np.empty((50, LANES)), np.empty((16, LANES)), np.zeros((9, LANES)), np.empty((NOUT, LANES)),
+            np.empty((32, LANES)), np.empty((NWORK, LANES)), np.empty(LANES))  # fmt: skip
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _load_block(X, U, MM, has_M, e0, nl, xb, ub, mb):
+    """Rows ``e0 .. e0+nl-1`` of X (n, 50), U (n, 16) and, if ``has_M``, MM (n, 9) into the columns of the blocks."""
+    for b in range(nl):
+        for i in range(50):
+            xb[i, b] = X[e0 + b, i]
+        for i in range(16):
+            ub[i, b] = U[e0 + b, i]
+        if has_M:
+            for i in range(9):
+                mb[i, b] = MM[e0 + b, i]
+
+
 @nb.njit(cache=True, error_model="numpy")
 def dyn_batch(X, U, MM, has_M, P, OUT, jd, want_jd):
     """gait2de at every row of X (n, 50), U (n, 16), MM (n, 9) (if ``has_M``) into OUT (n, 98), in blocks of
     LANES states (``jd``: unused, kept for the signature). Returns -1, or the first row whose input is
     non-finite (every row is evaluated)."""
     n = X.shape[0]
-    xb = np.empty((50, LANES))
-    ub = np.empty((16, LANES))
-    mb = np.zeros((9, LANES))
-    ob = np.empty((NOUT, LANES))
-    jdb = np.empty((32, LANES))
-    ws = np.empty((NWORK, LANES))
-    bad = np.empty(LANES)
+    xb, ub, mb, ob, jdb, ws, bad = _block_scratch()
     first = -1
     for e0 in range(0, n, LANES):
         nl = min(LANES, n - e0)
-        for b in range(nl):
-            for i in range(50):
-                xb[i, b] = X[e0 + b, i]
-            for i in range(16):
-                ub[i, b] = U[e0 + b, i]
-            if has_M:
-                for i in range(9):
-                    mb[i, b] = MM[e0 + b, i]
+        _load_block(X, U, MM, has_M, e0, nl, xb, ub, mb)
         dyn_lanes(xb, ub, mb, has_M, P, ob, jdb, want_jd, ws, bad, nl)
         for b in range(nl):
             for i in range(NOUT):
@@ -619,22 +626,14 @@ def equilibrium_lce_batch(X, U, P, lo0, hi0, niter, LCE):
     are ignored), with excitations U (n, 16): bisection of dLce/dt = 0 on [lo0, hi0] (``niter`` halvings; dLce/dt
     decreases through zero as Lce grows). In blocks of LANES states, evaluating only the muscles."""
     n = X.shape[0]
-    xb = np.empty((50, LANES))
-    ub = np.empty((16, LANES))
-    mb = np.zeros((9, LANES))
-    ob = np.empty((NOUT, LANES))
-    jdb = np.empty((32, LANES))
-    ws = np.empty((NWORK, LANES))
-    bad = np.empty(LANES)
+    xb, ub, mb, ob, jdb, ws, bad = _block_scratch()
     lo = np.empty((16, LANES))
     hi = np.empty((16, LANES))
     for e0 in range(0, n, LANES):
         nl = min(LANES, n - e0)
-        for b in range(nl):
-            for i in range(50):
-                xb[i, b] = X[e0 + b, i]
-            for i in range(16):
-                ub[i, b] = U[e0 + b, i]
+        _load_block(X, U, U, False, e0, nl, xb, ub, mb)
+        for i in range(16):
+            for b in range(nl):
                 lo[i, b] = lo0
                 hi[i, b] = hi0
         for _ in range(niter):
