@@ -149,14 +149,6 @@ class SwingTrackingTask:
         p = self.params
         return np.array([p.w_period, p.w_amplitude, p.w_effort, p.w_smooth])
 
-    def step_into(
-        self, t: np.ndarray, hip: np.ndarray, U: np.ndarray, driven: np.ndarray, action: np.ndarray,
-        prev_action: np.ndarray, out: np.ndarray,
-    ) -> None:  # fmt: skip
-        """:meth:`update` with the hip angle, then :meth:`reward_into` (the env's per-step path, one compiled call:
-        :func:`task_step`)."""
-        task_step(t, hip, U, driven, action, prev_action, out, *self.kernel_state)
-
     def reward_into(
         self, U: np.ndarray, driven: np.ndarray, action: np.ndarray, prev_action: np.ndarray, out: np.ndarray
     ) -> None:
@@ -238,8 +230,9 @@ def _update_estimates(
 @nb.njit(cache=True, error_model="numpy")
 def task_step(t, hip, U, driven, action, prev_action, out, dt, alpha, hist, pos, filled, mean, prev, last_cross,
               period_est, amp_est, target, target_next, change_time, w):  # fmt: skip
-    """:meth:`SwingTrackingTask.step_into` compiled: the estimates advanced with ``hip`` at times ``t``, then the reward
-    terms into ``out``; the arguments after ``out`` are the task's :attr:`SwingTrackingTask.kernel_state`."""
+    """:meth:`SwingTrackingTask.update` then :meth:`SwingTrackingTask.reward_into`, in one compiled call (the engine's
+    per-step path): the estimates advanced with ``hip`` at times ``t``, then the reward terms into ``out``; the
+    arguments after ``out`` are the task's :attr:`SwingTrackingTask.kernel_state`."""
     _update_estimates(t, hip, dt, alpha, hist, pos, filled, mean, prev, last_cross, period_est, amp_est, target,
                       target_next, change_time)  # fmt: skip
     _reward_terms(period_est, amp_est, target, U, driven, action, prev_action, w, out)
