@@ -254,9 +254,9 @@ def test_closed_loop_takes_the_aid():
 
 def test_the_compiled_closed_loop_gets_the_aid():
     """The loop's compiled code is not edited for the aid: the body handle carries it. A free trunk without ground
-    (the loop starts the trunk at the origin): without aid the body falls freely (-g t²/2 = -0.31 m in 0.25 s); the
-    harness spring pulls it up towards 0.95 m (measured: -0.307 m and +0.757 m at 0.25 s); a level-0 aid is the loop
-    without aid bit for bit."""
+    (the loop starts the trunk upright, hip at 0.9538 m): without aid the body falls freely (g t²/2 = 0.31 m in
+    0.25 s: 0.646 m); the harness spring (slack at 0.95 m) holds it up (measured 0.812 m at 0.25 s); a level-0 aid is
+    the loop without aid bit for bit."""
     import dataclasses
 
     from nms_gym.loop import ClosedLoop, LoopConfig
@@ -266,8 +266,9 @@ def test_the_compiled_closed_loop_gets_the_aid():
     zero = ClosedLoop(cfg, aid=AidParams.default().at(0.0)).simulate(0.25)
     aided = ClosedLoop(cfg, aid=AidParams.default()).simulate(0.25)
     np.testing.assert_array_equal(zero.y, free.y)
-    assert free.x[-1, 1] == pytest.approx(-0.5 * 9.81 * 0.25**2, abs=0.01)
-    assert aided.x[-1, 1] > 0.2
+    assert free.x[0, 1] == pytest.approx(0.9538)
+    assert free.x[-1, 1] == pytest.approx(0.9538 - 0.5 * 9.81 * 0.25**2, abs=0.01)
+    assert aided.x[-1, 1] == pytest.approx(0.812, abs=0.005)
 
 
 def test_a_network_file_declares_its_aid(tmp_path):

@@ -64,12 +64,14 @@ loop_run, loop_run1 = loop_kernels(PendulumHandle)
 
 def _setup(n: int):
     p = CPGParams(w_pf_mn=1.6, w_sn_mn=-4.0, sn_theta_F=0.4, sn_theta_E=-0.4)
-    net = Network(np.concatenate([p.pack(), p.pack()]), np.array([N_PARAMS], dtype=np.int64),
-                  np.array([0], dtype=np.int64), np.array([[[1.0, 0.0], [0.0, 1.0]]]))  # fmt: skip
+    net = Network.uncoupled(
+        np.concatenate([p.pack(), p.pack()]), N_PARAMS, np.array([0]), np.array([[[1.0, 0.0], [0.0, 1.0]]])
+    )
     y = np.zeros((n, NX + 4))
     y[:, 0] = np.linspace(0.0, 0.2, n)
     st = LoopState(y, np.zeros(n), np.zeros((n, 1, HIST_LEN)), np.zeros(n, dtype=np.int64), np.zeros((n, NU)),
-                   np.zeros((n, 1, NLAY)), np.zeros((n, NU)), np.zeros(n, dtype=np.int64))  # fmt: skip
+                   np.zeros((n, 1, NLAY)), np.zeros((n, NU)), np.zeros(n, dtype=np.int64),
+                   np.zeros((n, 1)))  # fmt: skip
     cmd = np.tile(MLRCommand.for_params(p).pack(), (n, 1, 1))
     return p, PendulumHandle(np.array([GAIN, DAMP])), st, cmd, net, LoopModifiers.neutral(n)
 

@@ -120,12 +120,6 @@ def _default_aid() -> AidParams:
         return AidParams.from_toml(path)
 
 
-def _body_weight(body: Gait2deParams) -> float:
-    s = body.segments
-    mass = s.trunk.mass + 2.0 * (s.thigh.mass + s.shank.mass + s.foot.mass)
-    return mass * body.gravity
-
-
 def pack_aid(aid: AidParams, body: Gait2deParams | None = None) -> np.ndarray:
     """The (NAID,) float64 block the compiled aid reads (the constant support as a force: f_bw m g in N, m g from
     ``body``'s masses, default the original 75 kg body)."""
@@ -135,7 +129,7 @@ def pack_aid(aid: AidParams, body: Gait2deParams | None = None) -> np.ndarray:
     v = np.zeros(NAID)
     v[A_LEVEL] = aid.aid
     v[A_KTH], v[A_CTH], v[A_THREF] = aid.pitch_stiffness, aid.pitch_damping, aid.pitch_ref
-    v[A_FBW] = aid.bw_fraction * _body_weight(body)
+    v[A_FBW] = aid.bw_fraction * body.body_weight
     v[A_KY], v[A_CY], v[A_YREF] = aid.height_stiffness, aid.height_damping, aid.height_ref
     v[A_CX], v[A_VREF] = aid.guide_damping, aid.guide_speed
     return v

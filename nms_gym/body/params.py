@@ -202,6 +202,17 @@ class Gait2deParams:
         """The original gait2de parameters (packaged ``nms_gym/body/gait2de.toml``)."""
         return _default_params()
 
+    @property
+    def body_mass(self) -> float:
+        """Total mass (kg): trunk + two thighs, shanks and feet (75 kg for the original)."""
+        s = self.segments
+        return s.trunk.mass + 2.0 * (s.thigh.mass + s.shank.mass + s.foot.mass)
+
+    @property
+    def body_weight(self) -> float:
+        """Body weight (N): :attr:`body_mass` × gravity (735.8 N for the original)."""
+        return self.body_mass * self.gravity
+
     def muscle_by_name(self, name: str) -> Muscle:
         """The muscle called ``name`` (e.g. ``"R_Glutei"``)."""
         return self.muscles[layout.muscle_index(name)]

@@ -36,9 +36,10 @@ from ..body.interface import body_borrowed, body_eval, body_eval1, body_ros2_sta
 from ..neural.cpg import (
     N_CPG_STATES,
     kick_currents,
+    logistic,
     mlr_constant,
     mlr_values,
-    mn_output,
+    mn_output_ext,
     pf_output,
     rg_rates,
     sn_output,
@@ -75,9 +76,11 @@ class LoopState(KernelStruct):
         layers: (n, n_cpg, NLAY) PF_F, PF_E, MN_F, MN_E, SN_F, SN_E at the current state.
         forces: (n, nu) actuator (muscle) forces at the current state (N).
         status: (n,) int64: 0 = ok, else 1 + the failing substep of the last advance.
+        load: (n, n_cpg) each CPG's foot-load input at the last full body evaluation (body weights; 0 without a
+            load sensor).
     """
 
-    _fields = ("y", "t", "hist", "hpos", "u", "layers", "forces", "status")
+    _fields = ("y", "t", "hist", "hpos", "u", "layers", "forces", "status", "load")
 
 
 @structref.register
@@ -95,9 +98,25 @@ class Network(KernelStruct):
         n_params: (1,) int64, N_PARAMS (the stride of a side in ``pc``).
         jdof: (n_cpg,) int64 state row of the joint angle each CPG's sensory neurons read.
         wmap: (n_cpg, 2, nu) weight of MN_F (index 0) and MN_E (index 1) of each CPG on each excitation.
+        syn_src: (n_syn,) int64 coupling synapses' presynaptic state row, relative to the first CPG row
+            (``N_CPG_STATES c + 2 side``: that neuron's V).
+        syn_dst: (n_syn,) int64 postsynaptic neuron, ``2 c + side`` (side 0 = F, 1 = E).
+        syn_wk: (n_syn, 2) weight (current units) and slope k (V units): current ``w σ(V_src / k)``.
+        load_row: (n_cpg,) int64 body output row each CPG's load sensor reads (−1: none).
+        load_w: (n_cpg, 4) load weights into MN_F, MN_E (drive), RG_F, RG_E (current) per unit load.
+        load_scale: (1,) factor from the output row to the load (1 / body weight, N^-1).
     """
 
-    _fields = ("pc", "n_params", "jdof", "wmap")
+    _fields = ("pc", "n_params", "jdof", "wmap", "syn_src", "syn_dst", "syn_wk", "load_row", "load_w", "load_scale")
+
+    @classmethod
+    def uncoupled(cls, pc: np.ndarray, n_params: int, jdof: np.ndarray, wmap: np.ndarray) -> Network:
+        """A network of independent CPGs: no coupling synapses and no load sensors."""
+        n_cpg = int(np.asarray(jdof).shape[0])
+        return cls(np.ascontiguousarray(pc, dtype=np.float64), np.array([n_params], dtype=np.int64),
+                   np.ascontiguousarray(jdof, dtype=np.int64), np.ascontiguousarray(wmap, dtype=np.float64),
+                   np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, 2)),
+                   np.full(n_cpg, -1, dtype=np.int64), np.zeros((n_cpg, 4)), np.ones(1))  # fmt: skip
 
 
 class _Net(NamedTuple):
@@ -107,6 +126,12 @@ class _Net(NamedTuple):
     n_params: np.ndarray
     jdof: np.ndarray
     wmap: np.ndarray
+    syn_src: np.ndarray
+    syn_dst: np.ndarray
+    syn_wk: np.ndarray
+    load_row: np.ndarray
+    load_w: np.ndarray
+    load_scale: np.ndarray
 
 
 class _Scratch(NamedTuple):
@@ -132,6 +157,8 @@ class _Scratch(NamedTuple):
     layb: np.ndarray  # (NLAY n_cpg, ·) layer outputs
     mv: np.ndarray  # ((NMLR + NSENS) n_cpg, ·) MLR values, then the sensory inputs
     constc: np.ndarray  # (·,) bool, the lane's commands are constant in time
+    isyn: np.ndarray  # (2 n_cpg, ·) synaptic currents into RG_F, RG_E of each CPG
+    loadb: np.ndarray  # (n_cpg, ·) load inputs (body weights)
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
@@ -145,7 +172,7 @@ def _scratch(body, ny, ncpg, width):
                     np.empty((sz.njd, width)), np.empty((sz.nwork, width)), np.empty(width), np.empty((4, width)),
                     np.empty(width, dtype=np.bool_), np.empty(width), np.empty(width), np.empty((4 * nu + 1, width)),
                     np.empty((nc, width)), np.empty((NLAY * nc, width)), np.empty(((NMLR + NSENS) * nc, width)),
-                    np.empty(width, dtype=np.bool_))  # fmt: skip
+                    np.empty(width, dtype=np.bool_), np.zeros((2 * nc, width)), np.zeros((nc, width)))  # fmt: skip
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
@@ -155,7 +182,7 @@ def _borrowed(S):
     return _Scratch(borrow(S.yb), borrow(S.f), borrow(S.k1), borrow(S.y2), borrow(S.r), borrow(S.yp), borrow(S.ub),
                     borrow(S.ob), borrow(S.jd), borrow(S.ws), borrow(S.bad), borrow(S.acc), borrow(S.run),
                     borrow(S.tb), borrow(S.tp), borrow(S.mods), borrow(S.hold), borrow(S.layb), borrow(S.mv),
-                    borrow(S.constc))  # fmt: skip
+                    borrow(S.constc), borrow(S.isyn), borrow(S.loadb))  # fmt: skip
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
@@ -182,7 +209,15 @@ def _deriv(body, nx, nu, S, YS, TS, tshift, e0, nl, CMD, cl, net, tremor, DELAY,
     npc = net.n_params[0]
     jdof = net.jdof
     wmap = net.wmap
+    syn_src = net.syn_src
+    syn_dst = net.syn_dst
+    syn_wk = net.syn_wk
+    load_row = net.load_row
+    load_w = net.load_w
     ncpg = jdof.shape[0]
+    nsyn = syn_src.shape[0]
+    ISYN = S.isyn
+    LOADB = S.loadb
     MV = S.mv
     DY = S.f
     UB = S.ub
@@ -204,6 +239,19 @@ def _deriv(body, nx, nu, S, YS, TS, tshift, e0, nl, CMD, cl, net, tremor, DELAY,
     for i in range(nu):
         for b0 in range(nl):
             UB[i, lane(b0)] = 0.0
+    # coupling synapses between rhythm generators: w σ(V_src / k) into the target half-centre
+    if nsyn > 0:
+        for r in range(2 * ncpg):
+            for b0 in range(nl):
+                ISYN[r, lane(b0)] = 0.0
+        for k in range(nsyn):
+            row = nx + syn_src[k]
+            d = syn_dst[k]
+            w = syn_wk[k, 0]
+            kinv = 1.0 / syn_wk[k, 1]
+            for b0 in range(nl):
+                b = lane(b0)
+                ISYN[d, b] += w * logistic(YS[row, b] * kinv)
     for c in range(ncpg):
         of = 2 * c * npc
         oe = of + npc
@@ -214,6 +262,10 @@ def _deriv(body, nx, nu, S, YS, TS, tshift, e0, nl, CMD, cl, net, tremor, DELAY,
         y0 = nx + N_CPG_STATES * c
         lay = NLAY * c
         r = NMLR * c
+        lw_mf = load_w[c, 0]
+        lw_me = load_w[c, 1]
+        lw_rf = load_w[c, 2]
+        lw_re = load_w[c, 3]
         for b0 in range(nl):
             b = lane(b0)
             t = TS[b] + tshift
@@ -226,8 +278,9 @@ def _deriv(body, nx, nu, S, YS, TS, tshift, e0, nl, CMD, cl, net, tremor, DELAY,
             v_e = YS[y0 + 2, b]
             pf_f = pf_output(v_f, alpha, theta, pc, of)
             pf_e = pf_output(v_e, alpha, theta, pc, oe)
-            mn_f = mn_output(pf_f, sn_f, pc, of)
-            mn_e = mn_output(pf_e, sn_e, pc, oe)
+            ld = LOADB[c, b]
+            mn_f = mn_output_ext(pf_f, sn_f, lw_mf * ld, pc, of)
+            mn_e = mn_output_ext(pf_e, sn_e, lw_me * ld, pc, oe)
             LAYB[lay + L_PF_F, b] = pf_f
             LAYB[lay + L_PF_E, b] = pf_e
             LAYB[lay + L_MN_F, b] = mn_f
@@ -235,6 +288,11 @@ def _deriv(body, nx, nu, S, YS, TS, tshift, e0, nl, CMD, cl, net, tremor, DELAY,
             LAYB[lay + L_SN_F, b] = sn_f
             LAYB[lay + L_SN_E, b] = sn_e
             i_f, i_e = kick_currents(t, MV[r, b], pc, of)
+            i_f += lw_rf * ld
+            i_e += lw_re * ld
+            if nsyn > 0:
+                i_f += ISYN[2 * c, b]
+                i_e += ISYN[2 * c + 1, b]
             DY[y0, b], DY[y0 + 1, b], DY[y0 + 2, b], DY[y0 + 3, b] = rg_rates(
                 v_f, YS[y0 + 1, b], v_e, YS[y0 + 3, b], i_f, i_e, MV[r + 1, b], pc, of
             )
@@ -262,6 +320,13 @@ def _deriv(body, nx, nu, S, YS, TS, tshift, e0, nl, CMD, cl, net, tremor, DELAY,
         body_eval(body, YS, UB, UB, False, S.ob, S.jd, want_jd, S.ws, S.bad, nl, full)
     if not full:
         return
+    scale = net.load_scale[0]
+    for c in range(ncpg):  # the load sensors read this evaluation's outputs (the next evaluation uses them)
+        row = load_row[c]
+        if row >= 0:
+            for b0 in range(nl):
+                b = lane(b0)
+                LOADB[c, b] = S.ob[row, b] * scale
     for i in range(nx):
         for b0 in range(nl):
             b = lane(b0)
@@ -276,7 +341,9 @@ def _block(body_owned, st, CMD_OWNED, cl, net_owned, mods, h, nsub, e0, nl, owne
     # arguments) stay alive in the caller for the whole block
     S = _borrowed(owned)
     body = body_borrowed(body_owned)
-    net = _Net(borrow(net_owned.pc), borrow(net_owned.n_params), borrow(net_owned.jdof), borrow(net_owned.wmap))
+    net = _Net(borrow(net_owned.pc), borrow(net_owned.n_params), borrow(net_owned.jdof), borrow(net_owned.wmap),
+               borrow(net_owned.syn_src), borrow(net_owned.syn_dst), borrow(net_owned.syn_wk),
+               borrow(net_owned.load_row), borrow(net_owned.load_w), borrow(net_owned.load_scale))  # fmt: skip
     CMD = borrow(CMD_OWNED)
     sz = body_sizes(body)
     nx = sz.nx
@@ -286,6 +353,7 @@ def _block(body_owned, st, CMD_OWNED, cl, net_owned, mods, h, nsub, e0, nl, owne
     HIST = st.hist
     HPOS = st.hpos
     STATUS = st.status
+    LOAD = st.load
     GAIN = mods.mn_gain
     TONIC = mods.u_tonic
     TAMP = mods.tremor_amp
@@ -313,6 +381,8 @@ def _block(body_owned, st, CMD_OWNED, cl, net_owned, mods, h, nsub, e0, nl, owne
             MODS[MOD_TPHASE * nu + i, b] = TPHASE[e, i]
             tremor = tremor or TAMP[e, i] != 0.0
         MODS[4 * nu, b] = TFREQ[e]
+        for c in range(ncpg):
+            S.loadb[c, b] = LOAD[e, c]
         d = DELAY[e]
         for c in range(ncpg):  # the delayed angles as of now (also used when nsub = 0)
             S.hold[c, b] = HIST[e, c, (HPOS[e] - d + hl) % hl]
@@ -388,6 +458,7 @@ def _block(body_owned, st, CMD_OWNED, cl, net_owned, mods, h, nsub, e0, nl, owne
             U[e, i] = S.ub[i, b]
             FORCES[e, i] = S.ob[o_force + i, b]
         for c in range(ncpg):
+            LOAD[e, c] = S.loadb[c, b]
             for k in range(NLAY):
                 LAYERS[e, c, k] = S.layb[NLAY * c + k, b]
 

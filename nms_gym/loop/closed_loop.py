@@ -10,6 +10,7 @@ import numpy as np
 from .._structs import kernel_for
 from ..body import Gait2de, Gait2deParams, layout
 from ..body.aid import AidParams
+from ..body.kernels import O_GRF
 from ..neural import MLRCommand
 from ..neural.command import N_COMMAND, neutral_command, write_packed
 from ..neural.cpg import N_CPG_STATES
@@ -35,6 +36,10 @@ __all__ = [
     "Network",
     "loop_kernels",
 ]
+
+
+_STANDING_TRUNK = (0.0, 0.9538, 0.0)  # m, m, rad: upright, feet on the ground (Gait2de.initial_state's default)
+_GRF_FY = {"R": 1, "L": 4}  # the vertical force's row in gait2de's GRF output (layout.GRF_NAMES)
 
 
 def loop_kernels(handle_type: type) -> tuple:
@@ -91,8 +96,17 @@ class ClosedLoop:
             pf, pe = c.side_params()
             self.side_params.append((pf, pe))
             pc.append([pf.pack(), pe.pack()])
+        index = {c.name: i for i, c in enumerate(self.config.cpgs)}
+        syn = [syn.ends() for syn in self.config.synapses]
+        syn_src = np.array([N_CPG_STATES * index[s] + 2 * ss for (s, ss), _ in syn], dtype=np.int64)
+        syn_dst = np.array([2 * index[d] + ds for _, (d, ds) in syn], dtype=np.int64)
+        syn_wk = np.array([[s.weight, s.slope_k] for s in self.config.synapses]).reshape(-1, 2)
+        load_row = np.array([-1 if not c.load.foot else O_GRF + _GRF_FY[c.load.foot] for c in self.config.cpgs],
+                            dtype=np.int64)  # fmt: skip
+        load_w = np.array([[c.load.mn_f, c.load.mn_e, c.load.rg_f, c.load.rg_e] for c in self.config.cpgs])
         self.network = Network(np.ascontiguousarray(np.array(pc).reshape(-1)), np.array([N_PARAMS], dtype=np.int64),
-                               jdof, wmap)  # fmt: skip
+                               jdof, wmap, syn_src, syn_dst, np.ascontiguousarray(syn_wk), load_row, load_w,
+                               np.array([1.0 / self.body.params.body_weight]))  # fmt: skip
         self.flexor_muscles = tuple(int(i) for i in np.flatnonzero(wmap[:, 0].sum(0)))
         self.extensor_muscles = tuple(int(i) for i in np.flatnonzero(wmap[:, 1].sum(0)))
         self.neutral = np.array([neutral_command(pf) for pf, _ in self.side_params])
@@ -109,8 +123,10 @@ class ClosedLoop:
         """``n`` loops at rest: legs hanging at the configured angles, muscles isometric, CPGs at their initial
         values (the start pulse at ``kick_onset`` desynchronises them)."""
         q = np.zeros(layout.NDOF)
+        q[layout.TRUNK_Q] = _STANDING_TRUNK if self.config.initial_trunk is None else self.config.initial_trunk
         q[layout.TRUNK_Q.stop :] = self.config.initial_joint_angles
-        x0 = self.body.initial_state(q)
+        qd = None if self.config.initial_speeds is None else np.array(self.config.initial_speeds)
+        x0 = self.body.initial_state(q, qd)  # (a held trunk's coordinates are replaced by fixed_trunk)
         y0 = np.concatenate([x0] + [p.y0 for p, _ in self.side_params])
         nu = layout.NMUS
         return LoopState(
@@ -122,6 +138,7 @@ class ClosedLoop:
             layers=np.zeros((n, self.n_cpg, NLAY)),
             forces=np.zeros((n, nu)),
             status=np.zeros(n, dtype=np.int64),
+            load=np.zeros((n, self.n_cpg)),
         )
 
     def reset_rows(self, state: LoopState, mask: np.ndarray) -> None:

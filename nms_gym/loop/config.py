@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import Literal
 
 from .._config import ConfigError, from_mapping, read_toml
 from ..body import layout
@@ -36,6 +38,59 @@ class SideParams:
 
 
 @dataclass(frozen=True)
+class LoadSensor:
+    """A CPG's foot-load sensor: the vertical ground reaction of one foot, in body weights (0 in the air, about 1
+    in single support), fed to the CPG's motoneurons and rhythm generator.
+
+    The input L enters the motoneuron drive beside the articular SN (eq. 6 with a second sensory input, kept on the
+    author's /2 divisor so that a network without load sensors is unchanged)::
+
+        MN_X = σ(α_MN ((w_pf_mn PF_X + w_sn_mn SN_X + w_load_mn_X L) / 2 − θ_MN))
+
+    and the rhythm generator as a current, i_X += w_load_rg_X L (e.g. a negative ``rg_f`` holds the flexor half-centre
+    off while the leg is loaded: "no swing before unloading", the load rule of insect and cat stepping). L is the
+    force at the last full body evaluation (half a substep earlier: explicit, like the neural rows in ROS2).
+    """
+
+    foot: Literal["", "R", "L"] = ""  # "" = no load sensor
+    mn_f: float = 0.0  # 1, w_load_mn of MN_F (per body weight)
+    mn_e: float = 0.0  # 1, w_load_mn of MN_E (positive: load drives the extensors, stance support)
+    rg_f: float = 0.0  # current units per body weight, into RG_F
+    rg_e: float = 0.0  # current units per body weight, into RG_E
+
+    def __post_init__(self) -> None:
+        if self.foot == "" and any((self.mn_f, self.mn_e, self.rg_f, self.rg_e)):
+            raise ConfigError('load: weights given but no foot: set foot = "R" or "L"')
+
+
+@dataclass(frozen=True)
+class Synapse:
+    """A coupling synapse between rhythm-generator neurons of two CPGs: the target half-centre receives the current
+    ``weight · σ(V_source / slope_k)`` (the form of the author's reciprocal inhibition, cpg_model.md; negative weight
+    = inhibitory). Neurons are named ``"<cpg name>.F"`` or ``"<cpg name>.E"``."""
+
+    source: str
+    target: str
+    weight: float  # current units (negative = inhibitory)
+    slope_k: float = 1.0  # V units, > 0
+
+    def __post_init__(self) -> None:
+        for name in ("source", "target"):
+            v = getattr(self, name)
+            if not (isinstance(v, str) and v.count(".") == 1 and v.rsplit(".", 1)[1] in ("F", "E") and v[:-2]):
+                raise ConfigError(f'synapse.{name}: expected "<cpg name>.F" or "<cpg name>.E", got {v!r}')
+        if self.source == self.target:
+            raise ConfigError(f"synapse: a neuron cannot synapse onto itself ({self.source!r})")
+        if not (math.isfinite(self.slope_k) and self.slope_k > 0.0):
+            raise ConfigError(f"synapse.slope_k: expected a positive number (V units), got {self.slope_k!r}")
+
+    def ends(self) -> tuple[tuple[str, int], tuple[str, int]]:
+        """((source CPG, side), (target CPG, side)), side 0 = F, 1 = E."""
+        s, t = self.source.rsplit(".", 1), self.target.rsplit(".", 1)
+        return (s[0], "FE".index(s[1])), (t[0], "FE".index(t[1]))
+
+
+@dataclass(frozen=True)
 class CPGCoupling:
     """One joint CPG: where it reads and what it drives."""
 
@@ -46,6 +101,7 @@ class CPGCoupling:
     params: CPGParams = field(default_factory=CPGParams)
     flexor: SideParams = field(default_factory=SideParams)
     extensor: SideParams = field(default_factory=SideParams)
+    load: LoadSensor = field(default_factory=LoadSensor)
 
     def __post_init__(self) -> None:
         layout.dof_index(self.joint)
@@ -82,6 +138,11 @@ class LoopConfig:
     substep: float  # s, ROS2 step of the combined neural + body state
     initial_joint_angles: tuple[float, float, float, float, float, float]  # rad, R hip knee ankle, L hip knee ankle
     cpgs: tuple[CPGCoupling, ...]
+    synapses: tuple[Synapse, ...] = ()  # coupling synapses between the CPGs' rhythm generators
+    # free body only: the trunk's start (hip x m, hip y m, trunk angle rad; None = upright, hip at 0.9538 m) and the
+    # nine generalised speeds at the start (m/s, rad/s; None = at rest)
+    initial_trunk: tuple[float, float, float] | None = None
+    initial_speeds: tuple[float, float, float, float, float, float, float, float, float] | None = None
     ground_contact: bool = True  # False: no ground (the seed paper's held-trunk swing "will not interact with ground")
     pd_calibration: str = ""  # PD impairment magnitudes calibrated on this network (nms_gym/impairments/calibrations)
     # The equilibrium aid on a free trunk (nms_gym.body.aid): a file's [aid] table overrides fields of the packaged
@@ -95,6 +156,10 @@ class LoopConfig:
             if self.fixed_trunk is not None:
                 raise ConfigError("LoopConfig.aid: the equilibrium aid acts on a free trunk; this network holds the "
                                   "trunk (fixed_trunk): remove one of the two")  # fmt: skip
+        if self.fixed_trunk is not None and self.initial_trunk is not None:
+            raise ConfigError("LoopConfig.initial_trunk: a held trunk starts at fixed_trunk; remove initial_trunk")
+        if self.fixed_trunk is not None and self.initial_speeds is not None and any(self.initial_speeds[:3]):
+            raise ConfigError("LoopConfig.initial_speeds: a held trunk's speeds (the first three) must be 0")
         if not (1e-5 <= self.substep <= 0.005):
             raise ConfigError(f"LoopConfig.substep: expected 1e-5 <= substep <= 0.005 s, got {self.substep!r}")
         if not self.cpgs:
@@ -102,6 +167,21 @@ class LoopConfig:
         names = [c.name for c in self.cpgs]
         if len(set(names)) != len(names):
             raise ConfigError(f"LoopConfig.cpgs: duplicate CPG names {names}")
+        driven: dict[str, str] = {}
+        for c in self.cpgs:
+            for side, muscles in (("flexors", c.flexors), ("extensors", c.extensors)):
+                for m in muscles:
+                    if m in driven:
+                        raise ConfigError(f"cpg {c.name}.{side}: muscle {m} is already driven by {driven[m]} "
+                                          "(one motoneuron per muscle)")  # fmt: skip
+                    driven[m] = f"{c.name}.{side}"
+        for i, syn in enumerate(self.synapses):
+            for (cpg, _), end in zip(syn.ends(), ("source", "target"), strict=True):
+                if cpg not in names:
+                    raise ConfigError(f"LoopConfig.synapses[{i}].{end}: unknown CPG {cpg!r}; the CPGs are {names}")
+        pairs = [(s.source, s.target) for s in self.synapses]
+        if len(set(pairs)) != len(pairs):
+            raise ConfigError("LoopConfig.synapses: a source -> target pair is listed twice (give one weight)")
 
     @classmethod
     def from_toml(cls, path: str | Path) -> LoopConfig:

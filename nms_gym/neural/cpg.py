@@ -94,6 +94,7 @@ __all__ = [
     "mlr_constant",
     "mlr_values",
     "mn_output",
+    "mn_output_ext",
     "pf_output",
     "rg_rates",
     "sensory",
@@ -177,7 +178,14 @@ def pf_output(v: float, alpha_mlr: float, theta_mlr: float, p: np.ndarray, o: in
 @numba.njit(cache=True, inline="always")
 def mn_output(pf: float, sn: float, p: np.ndarray, o: int) -> float:
     """One motoneuron: σ(α_MN·((w_pf_mn·PF + w_sn_mn·SN)/2 − θ_MN)) clipped to [0, 1], parameters at ``p[o:]``."""
-    drive = (p[o + P_W_PF_MN] * pf + p[o + P_W_SN_MN] * sn) / MN_DIVISOR
+    return mn_output_ext(pf, sn, 0.0, p, o)
+
+
+@numba.njit(cache=True, inline="always")
+def mn_output_ext(pf: float, sn: float, extra: float, p: np.ndarray, o: int) -> float:
+    """:func:`mn_output` with a further weighted sensory input ``extra`` in the drive (e.g. foot load times its
+    weight): σ(α_MN·((w_pf_mn·PF + w_sn_mn·SN + extra)/2 − θ_MN)) clipped to [0, 1]."""
+    drive = (p[o + P_W_PF_MN] * pf + p[o + P_W_SN_MN] * sn + extra) / MN_DIVISOR
     mn = logistic(p[o + P_MN_ALPHA] * (drive - p[o + P_MN_THETA]))
     return min(max(mn, 0.0), 1.0)
 
