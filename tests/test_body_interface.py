@@ -71,7 +71,7 @@ def _setup(n: int):
     y[:, 0] = np.linspace(0.0, 0.2, n)
     st = LoopState(y, np.zeros(n), np.zeros((n, 1, HIST_LEN)), np.zeros(n, dtype=np.int64), np.zeros((n, NU)),
                    np.zeros((n, 1, NLAY)), np.zeros((n, NU)), np.zeros(n, dtype=np.int64),
-                   np.zeros((n, 1)))  # fmt: skip
+                   np.zeros((n, 1)), np.zeros((n, 1, HIST_LEN)))  # fmt: skip
     cmd = np.tile(MLRCommand.for_params(p).pack(), (n, 1, 1))
     return p, PendulumHandle(np.array([GAIN, DAMP])), st, cmd, net, LoopModifiers.neutral(n)
 

@@ -76,11 +76,13 @@ class LoopState(KernelStruct):
         layers: (n, n_cpg, NLAY) PF_F, PF_E, MN_F, MN_E, SN_F, SN_E at the current state.
         forces: (n, nu) actuator (muscle) forces at the current state (N).
         status: (n,) int64: 0 = ok, else 1 + the failing substep of the last advance.
-        load: (n, n_cpg) each CPG's foot-load input at the last full body evaluation (body weights; 0 without a
-            load sensor).
+        load: (n, n_cpg) each CPG's foot load at the last full body evaluation (body weights; 0 without a load
+            sensor).
+        lhist: (n, n_cpg, HIST_LEN) foot-load delay line (body weights), a ring buffer sampled at the substep starts
+            with the joint-angle line (same write position ``hpos``).
     """
 
-    _fields = ("y", "t", "hist", "hpos", "u", "layers", "forces", "status", "load")
+    _fields = ("y", "t", "hist", "hpos", "u", "layers", "forces", "status", "load", "lhist")
 
 
 @structref.register
@@ -105,9 +107,12 @@ class Network(KernelStruct):
         load_row: (n_cpg,) int64 body output row each CPG's load sensor reads (−1: none).
         load_w: (n_cpg, 4) load weights into MN_F, MN_E (drive), RG_F, RG_E (current) per unit load.
         load_scale: (1,) factor from the output row to the load (1 / body weight, N^-1).
+        load_delay: (1,) the load sensors' delay in substeps, >= 1 (0 when no CPG has a load sensor); a fractional
+            delay is read by linear interpolation between the delay line's samples.
     """
 
-    _fields = ("pc", "n_params", "jdof", "wmap", "syn_src", "syn_dst", "syn_wk", "load_row", "load_w", "load_scale")
+    _fields = ("pc", "n_params", "jdof", "wmap", "syn_src", "syn_dst", "syn_wk", "load_row", "load_w", "load_scale",
+               "load_delay")  # fmt: skip
 
     @classmethod
     def uncoupled(cls, pc: np.ndarray, n_params: int, jdof: np.ndarray, wmap: np.ndarray) -> Network:
@@ -116,7 +121,8 @@ class Network(KernelStruct):
         return cls(np.ascontiguousarray(pc, dtype=np.float64), np.array([n_params], dtype=np.int64),
                    np.ascontiguousarray(jdof, dtype=np.int64), np.ascontiguousarray(wmap, dtype=np.float64),
                    np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, 2)),
-                   np.full(n_cpg, -1, dtype=np.int64), np.zeros((n_cpg, 4)), np.ones(1))  # fmt: skip
+                   np.full(n_cpg, -1, dtype=np.int64), np.zeros((n_cpg, 4)), np.ones(1),
+                   np.zeros(1))  # fmt: skip
 
 
 class _Net(NamedTuple):
@@ -132,6 +138,7 @@ class _Net(NamedTuple):
     load_row: np.ndarray
     load_w: np.ndarray
     load_scale: np.ndarray
+    load_delay: np.ndarray
 
 
 class _Scratch(NamedTuple):
@@ -158,7 +165,8 @@ class _Scratch(NamedTuple):
     mv: np.ndarray  # ((NMLR + NSENS) n_cpg, ·) MLR values, then the sensory inputs
     constc: np.ndarray  # (·,) bool, the lane's commands are constant in time
     isyn: np.ndarray  # (2 n_cpg, ·) synaptic currents into RG_F, RG_E of each CPG
-    loadb: np.ndarray  # (n_cpg, ·) load inputs (body weights)
+    loadb: np.ndarray  # (n_cpg, ·) loads at the last full evaluation (body weights)
+    loadd: np.ndarray  # (n_cpg, ·) the delayed loads the load sensors read at this evaluation
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
@@ -172,7 +180,8 @@ def _scratch(body, ny, ncpg, width):
                     np.empty((sz.njd, width)), np.empty((sz.nwork, width)), np.empty(width), np.empty((4, width)),
                     np.empty(width, dtype=np.bool_), np.empty(width), np.empty(width), np.empty((4 * nu + 1, width)),
                     np.empty((nc, width)), np.empty((NLAY * nc, width)), np.empty(((NMLR + NSENS) * nc, width)),
-                    np.empty(width, dtype=np.bool_), np.zeros((2 * nc, width)), np.zeros((nc, width)))  # fmt: skip
+                    np.empty(width, dtype=np.bool_), np.zeros((2 * nc, width)), np.zeros((nc, width)),
+                    np.zeros((nc, width)))  # fmt: skip
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
@@ -182,7 +191,8 @@ def _borrowed(S):
     return _Scratch(borrow(S.yb), borrow(S.f), borrow(S.k1), borrow(S.y2), borrow(S.r), borrow(S.yp), borrow(S.ub),
                     borrow(S.ob), borrow(S.jd), borrow(S.ws), borrow(S.bad), borrow(S.acc), borrow(S.run),
                     borrow(S.tb), borrow(S.tp), borrow(S.mods), borrow(S.hold), borrow(S.layb), borrow(S.mv),
-                    borrow(S.constc), borrow(S.isyn), borrow(S.loadb))  # fmt: skip
+                    borrow(S.constc), borrow(S.isyn), borrow(S.loadb),
+                    borrow(S.loadd))  # fmt: skip
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
@@ -278,7 +288,7 @@ def _deriv(body, nx, nu, S, YS, TS, tshift, e0, nl, CMD, cl, net, tremor, DELAY,
             v_e = YS[y0 + 2, b]
             pf_f = pf_output(v_f, alpha, theta, pc, of)
             pf_e = pf_output(v_e, alpha, theta, pc, oe)
-            ld = LOADB[c, b]
+            ld = S.loadd[c, b]
             mn_f = mn_output_ext(pf_f, sn_f, lw_mf * ld, pc, of)
             mn_e = mn_output_ext(pf_e, sn_e, lw_me * ld, pc, oe)
             LAYB[lay + L_PF_F, b] = pf_f
@@ -343,7 +353,8 @@ def _block(body_owned, st, CMD_OWNED, cl, net_owned, mods, h, nsub, e0, nl, owne
     body = body_borrowed(body_owned)
     net = _Net(borrow(net_owned.pc), borrow(net_owned.n_params), borrow(net_owned.jdof), borrow(net_owned.wmap),
                borrow(net_owned.syn_src), borrow(net_owned.syn_dst), borrow(net_owned.syn_wk),
-               borrow(net_owned.load_row), borrow(net_owned.load_w), borrow(net_owned.load_scale))  # fmt: skip
+               borrow(net_owned.load_row), borrow(net_owned.load_w), borrow(net_owned.load_scale),
+               borrow(net_owned.load_delay))  # fmt: skip
     CMD = borrow(CMD_OWNED)
     sz = body_sizes(body)
     nx = sz.nx
@@ -354,6 +365,10 @@ def _block(body_owned, st, CMD_OWNED, cl, net_owned, mods, h, nsub, e0, nl, owne
     HPOS = st.hpos
     STATUS = st.status
     LOAD = st.load
+    LH = st.lhist
+    dlf = net.load_delay[0]
+    dl = int(math.floor(dlf))  # noqa: RUF046 (an int for numba) whole substeps of the delay; the fraction f:
+    fr = dlf - dl  # the delayed value is (1 - f) x sample(n - dl) + f x sample(n - dl - 1)
     GAIN = mods.mn_gain
     TONIC = mods.u_tonic
     TAMP = mods.tremor_amp
@@ -401,6 +416,12 @@ def _block(body_owned, st, CMD_OWNED, cl, net_owned, mods, h, nsub, e0, nl, owne
         s = k // 2
         stage = k % 2
         if k == last:
+            if dl > 0:  # the loads at t_end - delay (the substep sample written dl substeps ago)
+                for b in range(nl):
+                    e = e0 + b
+                    for c in range(ncpg):
+                        i1 = (HPOS[e] - dl + hl) % hl
+                        S.loadd[c, b] = (1.0 - fr) * LH[e, c, i1] + fr * LH[e, c, (i1 - 1 + hl) % hl]
             _deriv(body, nx, nu, S, YB, S.tb, 0.0, e0, nl, CMD, cl, net, tremor, DELAY, False, False)
             break
         if stage == 0:  # substep start
@@ -421,9 +442,21 @@ def _block(body_owned, st, CMD_OWNED, cl, net_owned, mods, h, nsub, e0, nl, owne
                 S.tp[b] = S.tb[b]
                 for r in range(4):  # stay 0 while the substep's inputs and result are finite (x * 0 is NaN for
                     S.acc[r, b] = 0.0  # inf and NaN); four partial sums: four short dependency chains per lane
+        if dl > 0:  # the loads at (stage time - delay): samples dl - stage substeps back, so that the two stages
+            for b in range(nl):  # see the delayed signal at their own times (second order, like the state)
+                e = e0 + b
+                for c in range(ncpg):
+                    i1 = (HPOS[e] - 1 - dl + stage + hl) % hl
+                    S.loadd[c, b] = (1.0 - fr) * LH[e, c, i1] + fr * LH[e, c, (i1 - 1 + hl) % hl]
         # stage 0 at (t, y); stage 1 at (t + h, y + h k1)
         _deriv(body, nx, nu, S, S.y2 if stage == 1 else YB, S.tp, h if stage == 1 else 0.0, e0, nl, CMD, cl, net,
                tremor, DELAY, stage == 0, True)  # fmt: skip
+        if stage == 0 and dl > 0:  # this substep's load sample: stage 0 evaluated the loads at (t, y) itself
+            for b in range(nl):
+                if S.run[b]:
+                    e = e0 + b
+                    for c in range(ncpg):
+                        LH[e, c, (HPOS[e] - 1 + hl) % hl] = S.loadb[c, b]
         for b0 in range(nl):
             b = lane(b0)
             S.acc[0, b] += S.bad[b]

@@ -106,7 +106,8 @@ class ClosedLoop:
         load_w = np.array([[c.load.mn_f, c.load.mn_e, c.load.rg_f, c.load.rg_e] for c in self.config.cpgs])
         self.network = Network(np.ascontiguousarray(np.array(pc).reshape(-1)), np.array([N_PARAMS], dtype=np.int64),
                                jdof, wmap, syn_src, syn_dst, np.ascontiguousarray(syn_wk), load_row, load_w,
-                               np.array([1.0 / self.body.params.body_weight]))  # fmt: skip
+                               np.array([1.0 / self.body.params.body_weight]),
+                               np.array([self._load_delay_substeps(load_row)]))  # fmt: skip
         self.flexor_muscles = tuple(int(i) for i in np.flatnonzero(wmap[:, 0].sum(0)))
         self.extensor_muscles = tuple(int(i) for i in np.flatnonzero(wmap[:, 1].sum(0)))
         self.neutral = np.array([neutral_command(pf) for pf, _ in self.side_params])
@@ -127,6 +128,7 @@ class ClosedLoop:
         q[layout.TRUNK_Q.stop :] = self.config.initial_joint_angles
         qd = None if self.config.initial_speeds is None else np.array(self.config.initial_speeds)
         x0 = self.body.initial_state(q, qd)  # (a held trunk's coordinates are replaced by fixed_trunk)
+        load0 = self._loads(x0)
         y0 = np.concatenate([x0] + [p.y0 for p, _ in self.side_params])
         nu = layout.NMUS
         return LoopState(
@@ -138,8 +140,27 @@ class ClosedLoop:
             layers=np.zeros((n, self.n_cpg, NLAY)),
             forces=np.zeros((n, nu)),
             status=np.zeros(n, dtype=np.int64),
-            load=np.zeros((n, self.n_cpg)),
+            load=np.tile(load0, (n, 1)),
+            lhist=np.tile(load0[None, :, None], (n, 1, HIST_LEN)),
         )
+
+    def _load_delay_substeps(self, load_row: np.ndarray) -> float:
+        if not np.any(load_row >= 0):
+            return 0.0
+        d = self.config.load_delay / self.h
+        if not 1.0 - 1e-9 <= d <= HIST_LEN - 2:
+            top = (HIST_LEN - 2) * self.h
+            raise ValueError(f"LoopConfig.load_delay: expected {self.h:g} s (one substep) to {top:g} s, got "
+                             f"{self.config.load_delay!r}")  # fmt: skip
+        return max(d, 1.0)
+
+    def _loads(self, x: np.ndarray) -> np.ndarray:
+        """Each CPG's load-sensor input (body weights) at body state ``x`` (0 without a sensor)."""
+        rows = self.network.load_row
+        if not np.any(rows >= 0):
+            return np.zeros(self.n_cpg)
+        grf = self.body.dynamics(x, np.zeros(layout.NMUS)).grf
+        return np.where(rows >= 0, grf[np.maximum(rows - O_GRF, 0)] * self.network.load_scale[0], 0.0)
 
     def reset_rows(self, state: LoopState, mask: np.ndarray) -> None:
         """Reset the selected rows of ``state`` to the initial state."""
@@ -154,6 +175,10 @@ class ClosedLoop:
         y = state.y
         y[rows, layout.LCE] = self.body.equilibrium_lce(y[rows, layout.Q], y[rows, layout.ACT])
         state.hist[rows] = y[rows][:, self.network.jdof][:, :, None]
+        if np.any(self.network.load_row >= 0):
+            for r in np.atleast_1d(np.arange(y.shape[0])[rows]):
+                state.load[r] = self._loads(y[r, : layout.NSTATES])
+                state.lhist[r] = state.load[r][:, None]
 
     def refresh_outputs(self, state: LoopState, rows: np.ndarray, packed_commands: np.ndarray,
                         mods: LoopModifiers) -> None:  # fmt: skip

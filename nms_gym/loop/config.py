@@ -48,8 +48,10 @@ class LoadSensor:
         MN_X = σ(α_MN ((w_pf_mn PF_X + w_sn_mn SN_X + w_load_mn_X L) / 2 − θ_MN))
 
     and the rhythm generator as a current, i_X += w_load_rg_X L (e.g. a negative ``rg_f`` holds the flexor half-centre
-    off while the leg is loaded: "no swing before unloading", the load rule of insect and cat stepping). L is the
-    force at the last full body evaluation (half a substep earlier: explicit, like the neural rows in ROS2).
+    off while the leg is loaded: "no swing before unloading", the load rule of insect and cat stepping). L reaches
+    the CPG after the network's ``load_delay`` (afferent conduction + spinal synapses): a delay line sampled at
+    every substep start (the force of the ROS2 stage evaluated at that state) and read, by linear interpolation, at
+    each stage's own delayed time, so that the delay does not depend on the step and the loop stays second-order.
     """
 
     foot: Literal["", "R", "L"] = ""  # "" = no load sensor
@@ -139,6 +141,9 @@ class LoopConfig:
     initial_joint_angles: tuple[float, float, float, float, float, float]  # rad, R hip knee ankle, L hip knee ankle
     cpgs: tuple[CPGCoupling, ...]
     synapses: tuple[Synapse, ...] = ()  # coupling synapses between the CPGs' rhythm generators
+    # s, the foot-load sensors' delay (afferent + spinal), a multiple of substep, >= substep: a fixed delay keeps the
+    # sensed load independent of the step (read at each ROS2 stage's own delayed time: second-order consistent)
+    load_delay: float = 0.005
     # free body only: the trunk's start (hip x m, hip y m, trunk angle rad; None = upright, hip at 0.9538 m) and the
     # nine generalised speeds at the start (m/s, rad/s; None = at rest)
     initial_trunk: tuple[float, float, float] | None = None
@@ -160,6 +165,8 @@ class LoopConfig:
             raise ConfigError("LoopConfig.initial_trunk: a held trunk starts at fixed_trunk; remove initial_trunk")
         if self.fixed_trunk is not None and self.initial_speeds is not None and any(self.initial_speeds[:3]):
             raise ConfigError("LoopConfig.initial_speeds: a held trunk's speeds (the first three) must be 0")
+        if not (math.isfinite(self.load_delay) and self.load_delay > 0.0):
+            raise ConfigError(f"LoopConfig.load_delay: expected a positive delay (s), got {self.load_delay!r}")
         if not (1e-5 <= self.substep <= 0.005):
             raise ConfigError(f"LoopConfig.substep: expected 1e-5 <= substep <= 0.005 s, got {self.substep!r}")
         if not self.cpgs:
