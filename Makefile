@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-rllib lint bench figures results clean clean-cache
+.PHONY: demo test test-rllib lint bench figures walk results clean clean-cache
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -47,9 +47,14 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_body.py
 	$(BIN)/python benchmarks/bench_env.py
+	$(BIN)/python benchmarks/bench_walk.py
 
 figures: $(STAMP)
 	$(BIN)/nms-gym reproduce --out docs/figures
+
+# The walker (issue 14): 60 s walk, lowest aid, pushes, speed-from-command sweep -> docs/walk (about 2 min)
+walk: $(STAMP)
+	$(BIN)/nms-gym walk --out docs/walk
 
 # The README results: PPO (and SAC) over 3 seeds on the healthy and PD variants, then the table.
 SEEDS ?= 0 1 2

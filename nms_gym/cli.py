@@ -1,4 +1,4 @@
-"""``nms-gym`` command line: ``reproduce``, ``bg`` and ``demo`` (each ``--out DIR``), and ``warmup``."""
+"""``nms-gym`` command line: ``reproduce``, ``walk``, ``bg`` and ``demo`` (each ``--out DIR``), and ``warmup``."""
 
 from __future__ import annotations
 
@@ -99,6 +99,97 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_walk(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from .walking import (
+        WalkExperiment,
+        command_sweep,
+        largest_push,
+        lowest_aid,
+        simulate_walk,
+        walk_metrics,
+        write_walk_figures,
+        write_walk_gif,
+    )
+
+    out = Path(args.out)
+    exp = WalkExperiment(network=args.network, duration_s=args.duration, aid=args.aid, sigma_s=args.sigma_s,
+                         alpha_mlr=args.alpha_mlr)  # fmt: skip
+    simulate_walk(dataclasses.replace(exp, duration_s=0.01))  # compiles on a first run (then cached)
+    t0 = time.perf_counter()
+    run = simulate_walk(exp)
+    wall = time.perf_counter() - t0
+    metrics: dict = walk_metrics(run)
+    metrics["fall_reason"] = run.fall_reason
+    print(f"walked {run.walked_s:.2f} of {exp.duration_s:g} s in {wall:.2f} s ({run.walked_s / wall:.0f}x real time)"
+          + (f"; fell: {run.fall_reason}" if run.fell else ""))  # fmt: skip
+    paths = write_walk_figures(run, out)
+    try:
+        paths.append(write_walk_gif(run, out / "walk.gif"))
+    except ImportError:  # pragma: no cover - Pillow missing
+        pass
+    extra: dict = {}
+    if not args.quick:
+        metrics["lowest_aid_walking_60s"] = lowest_aid(exp)
+        for name, direction in (("largest_push_forward_n", 1.0), ("largest_push_backward_n", -1.0)):
+            metrics[name], metrics["push_time_s"] = largest_push(exp, direction)
+        rows = command_sweep(dataclasses.replace(exp, duration_s=30.0), sigma_s=tuple(args.sweep_sigma_s),
+                             alpha_mlr=tuple(args.sweep_alpha_mlr))  # fmt: skip
+        extra["command_sweep"] = rows
+        paths.append(_write_sweep(rows, out))
+    sigma_used = [c.sigma_s for c in exp.commands(run.loop)]
+    doc = {"experiment": {**dataclasses.asdict(exp), "aid": run.loop.body.aid.aid if run.loop.body.aid else 0.0,
+                          "sigma_s_per_cpg": sigma_used},
+           "metrics": metrics, **extra}  # fmt: skip
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps(_json_clean(doc), indent=2, default=_json_number))
+    print(json.dumps(_json_clean(metrics), indent=2, default=_json_number))
+    print("wrote", out / "metrics.json", "and", ", ".join(p.name for p in paths))
+    return 0
+
+
+def _json_number(v):
+    return float(v)
+
+
+def _json_clean(v):
+    """NaN/inf as null (JSON has no NaN), recursively."""
+    if isinstance(v, dict):
+        return {k: _json_clean(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_json_clean(x) for x in v]
+    if isinstance(v, float | np.floating) and not np.isfinite(v):
+        return None
+    return v
+
+
+def _write_sweep(rows: list[dict], out: Path) -> Path:
+    """The speed-from-command table (CSV) and its figure; returns the figure's path."""
+    from ._plot import new_figure
+
+    keys = list(rows[0]) if rows else []
+    (out / "speed_table.csv").write_text(
+        ",".join(keys) + "\n" + "".join(",".join(str(r[k]) for k in keys) + "\n" for r in rows)
+    )
+    fig, axs = new_figure(1, 2, figsize=(10, 3.8))
+    for ax, knob in zip(axs, ("sigma_s", "alpha_mlr"), strict=True):
+        sel = [r for r in rows if r["knob"] == knob and not r["fell"]]
+        v = [r["value"] for r in sel]
+        ax.plot(v, [r["speed_m_s"] for r in sel], "o-", label="speed (m/s)")
+        ax.plot(v, [r["stride_length_m"] for r in sel], "s-", label="stride length (m)")
+        ax.plot(v, [r["cadence_steps_min"] / 100.0 for r in sel], "^-", label="cadence (100 steps/min)")
+        fell = [r["value"] for r in rows if r["knob"] == knob and r["fell"]]
+        if fell:
+            ax.plot(fell, [0.0] * len(fell), "rx", label="fell")
+        ax.set_xlabel(knob.replace("alpha_mlr", "alpha_MLR"))
+        ax.legend(frameon=False, fontsize=8)
+    fig.tight_layout()
+    path = out / "walk_speed_command.png"
+    fig.savefig(path, dpi=110)
+    return path
+
+
 def warm_up(log=print) -> float:
     """Compile (or load from numba's cache) every kernel a user may call: the body, the CPG, the closed loop, the
     engine with every registered id (single and native vector env), the metrics and the basal ganglia. Returns the
@@ -128,6 +219,10 @@ def warm_up(log=print) -> float:
     simulate_cpg(CPGParams(), t_end=0.01)
     ClosedLoop().simulate(0.01)
     part("CPG, closed loop")
+    from .walking import WalkExperiment, simulate_walk
+
+    simulate_walk(WalkExperiment(duration_s=0.01))
+    part("walking network (free body)")
     for env_id in nms_gym.ENV_VARIANTS:
         with warnings.catch_warnings():  # (Gymnasium's "out of date" notice for the v0 ids: not news here)
             warnings.simplefilter("ignore", DeprecationWarning)
@@ -220,7 +315,13 @@ def cmd_demo(args: argparse.Namespace) -> int:
     ns = argparse.Namespace(
         out=str(out / "reproduce"), **_reproduce_defaults(), no_progress=False
     )  # fmt: skip
-    return cmd_reproduce(ns)
+    code = cmd_reproduce(ns)
+    if code:
+        return code
+    print("== 3. bilateral CPG walking on the free body with the equilibrium aid (20 s; `nms-gym walk` for all) ==")
+    walk = argparse.Namespace(out=str(out / "walk"), network="walk", duration=20.0, aid=None, sigma_s=None,
+                              alpha_mlr=1.0, sweep_sigma_s=[], sweep_alpha_mlr=[], quick=True)  # fmt: skip
+    return cmd_walk(walk)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -233,7 +334,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     defaults = _reproduce_defaults()
     for name, help_ in _REPRODUCE_HELP.items():
-        kw = {"choices": PACKAGED_NETWORKS} if name == "network" else {"type": float}
+        kw = {"choices": [n for n in PACKAGED_NETWORKS if n.startswith("hip_swing")]} if name == "network" \
+            else {"type": float}  # fmt: skip
         flag = f"--{name.replace('_', '-')}"
         r.add_argument(flag, default=defaults[name], help=f"{help_} (default {defaults[name]})", **kw)
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -244,6 +346,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     b = sub.add_parser("bg", help="the basal-ganglia circuit's validation (dopamine sweep, beta, DBS, selection)")
     b.add_argument("--out", required=True, help="output directory (figures and metrics.json)")
     b.set_defaults(func=cmd_bg)
+    wk = sub.add_parser("walk", help="bilateral CPG walking on the free body: figures, walk.gif and metrics.json")
+    wk.add_argument("--out", required=True, help="output directory")
+    wk.add_argument("--network", default="walk", help="packaged walking network or a network file (default walk)")
+    wk.add_argument("--duration", type=float, default=60.0, help="simulated time (s) (default 60)")
+    wk.add_argument("--aid", type=float, default=None, help="equilibrium-aid level in [0, 1] (default: the network's)")
+    wk.add_argument("--sigma-s", type=float, default=None, help="sigma_s of every CPG (default: each CPG's own)")
+    wk.add_argument("--alpha-mlr", type=float, default=1.0, help="alpha_MLR of every CPG (default 1)")
+    wk.add_argument("--sweep-sigma-s", type=float, nargs="*", default=[9.0, 10.0, 10.5, 11.0, 12.0, 13.0, 14.0],
+                    help="sigma_s values of the speed-from-command sweep")  # fmt: skip
+    wk.add_argument("--sweep-alpha-mlr", type=float, nargs="*", default=[0.8, 0.9, 0.95, 1.0, 1.05, 1.1, 1.2],
+                    help="alpha_MLR values of the speed-from-command sweep")  # fmt: skip
+    wk.add_argument("--quick", action="store_true", help="the walk only: no aid search, pushes or command sweep")
+    wk.set_defaults(func=cmd_walk)
     d = sub.add_parser("demo", help="body-only demo and the paper's experiment (make demo adds a short PPO run)")
     d.add_argument("--out", default="demo_out", help="output directory")
     d.set_defaults(func=cmd_demo)

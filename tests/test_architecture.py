@@ -36,7 +36,7 @@ RANKS = {
     "impairments": 3, "tasks": 3,
     "upper": 4, "engine": 4,
     "envs": 5,
-    "evaluation": 6, "reproduce": 6, "figures": 6, "cli": 6,
+    "evaluation": 6, "reproduce": 6, "walking": 6, "figures": 6, "cli": 6,
 }  # fmt: skip
 # same rank, must not import each other
 SIBLINGS_APART = ({"body", "neural", "bg"}, {"loop", "render"}, {"impairments", "tasks"})

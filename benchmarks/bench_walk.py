@@ -1,0 +1,123 @@
+"""Benchmark of the walking loop (issue 14 item 9): six CPGs + the free gait2de body with ground contact and the
+equilibrium aid (nms_gym/loop/walk.toml), against Gymnasium's Walker2d-v5 measured in the same run.
+
+1. one walker, one core: simulated seconds per wall second of ``ClosedLoop.advance`` in 20 ms control steps (the
+   raw loop) and of ``nms_gym.walking.simulate_walk`` (with its 5 ms recording and fall checks) [target >= 100x];
+2. native batching: control steps (20 ms = 20 ROS2-F substeps) per second at N = 1, 64, 1024 walkers (one
+   ``advance`` call for all) [target >= 10,000 per core at N = 1024];
+3. Walker2d-v5 (MuJoCo) single env: steps/s and real-time factor, in the same run (skipped without mujoco).
+MyoSuite's myoLegWalk-v0 is not measured: MyoSuite has no wheel on this machine's package index (pip could not
+install it offline), so no figure is given for it.
+
+Run: ``.venv/bin/python benchmarks/bench_walk.py [--quick] [--json PATH]``. The walkers are started from the
+network's initial state and run open-ended (a batch keeps stepping rows that fell: the cost of a step does not
+depend on it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+from _common import loadavg, machine_info, verdict
+
+from nms_gym.loop import ClosedLoop, LoopConfig
+from nms_gym.loop.modifiers import LoopModifiers
+from nms_gym.walking import WalkExperiment, simulate_walk
+
+CONTROL_DT = 0.02  # s, one control step (the envs' default)
+TARGET_RTF = 100.0  # one walker, one core [issue 14 item 9]
+TARGET_BATCH = 10_000.0  # control steps per second per core at N = 1024 [issue 14 item 9]
+
+
+def bench_loop(n: int, seconds: float) -> dict:
+    loop = ClosedLoop(LoopConfig.packaged("walk"))
+    nsub = round(CONTROL_DT / loop.h)
+    st = loop.initial_state(n)
+    cmd = loop.command_buffer(n)
+    mods = LoopModifiers.neutral(n)
+    loop.advance(st, cmd, mods, nsub)  # compile / warm
+    steps = max(5, round(seconds / CONTROL_DT))
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        loop.advance(st, cmd, mods, nsub)
+    wall = time.perf_counter() - t0
+    return {"n": n, "control_steps": steps, "wall_s": wall, "control_steps_per_s": n * steps / wall,
+            "rtf_per_walker": steps * CONTROL_DT / wall, "failed_rows": int(np.count_nonzero(st.status))}  # fmt: skip
+
+
+def bench_simulate_walk(seconds: float) -> dict:
+    simulate_walk(WalkExperiment(duration_s=0.1))
+    t0 = time.perf_counter()
+    run = simulate_walk(WalkExperiment(duration_s=seconds))
+    wall = time.perf_counter() - t0
+    return {"simulated_s": run.walked_s, "wall_s": wall, "rtf": run.walked_s / wall, "fell": run.fell}
+
+
+def bench_walker2d(steps: int) -> dict | None:
+    try:
+        import gymnasium as gym
+        import mujoco
+    except ImportError:
+        return None
+    env = gym.make("Walker2d-v5")
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    acts = rng.uniform(-1, 1, (steps, *env.action_space.shape)).astype(np.float32)
+    for a in acts[:200]:
+        if any(env.step(a)[2:4]):
+            env.reset()
+    t0 = time.perf_counter()
+    for a in acts:
+        if any(env.step(a)[2:4]):
+            env.reset()
+    wall = time.perf_counter() - t0
+    dt = float(env.unwrapped.dt)
+    return {"mujoco": mujoco.__version__, "steps_per_s": steps / wall, "dt_s": dt, "rtf": steps / wall * dt}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+    q = args.quick
+    R: dict = {"machine": machine_info(), "loadavg_start": loadavg()}
+    R["one_walker_loop"] = bench_loop(1, 10.0 if q else 30.0)
+    R["one_walker_simulate_walk"] = bench_simulate_walk(10.0 if q else 30.0)
+    R["batched"] = [bench_loop(n, s) for n, s in ((1, 5.0), (64, 1.0 if q else 2.0), (1024, 0.2 if q else 0.5))]
+    R["walker2d"] = bench_walker2d(5000 if q else 20000)
+    R["loadavg_end"] = loadavg()
+    one = R["one_walker_loop"]
+    big = R["batched"][-1]
+    print(
+        f"one walker, raw loop:       {one['rtf_per_walker']:.0f}x real time   [target >= {TARGET_RTF:.0f}x: "
+        f"{verdict(one['rtf_per_walker'] >= TARGET_RTF)}]"
+    )
+    w = R["one_walker_simulate_walk"]
+    print(f"one walker, simulate_walk:  {w['rtf']:.0f}x real time (5 ms recording + fall checks)")
+    for b in R["batched"]:
+        print(f"N = {b['n']:5d}: {b['control_steps_per_s']:9.0f} control steps/s ({b['rtf_per_walker']:.1f}x real "
+              f"time per walker)")  # fmt: skip
+    print(
+        f"N = 1024 target >= {TARGET_BATCH:.0f} control steps/s: {verdict(big['control_steps_per_s'] >= TARGET_BATCH)}"
+    )
+    if R["walker2d"]:
+        m = R["walker2d"]
+        print(
+            f"Walker2d-v5 (MuJoCo {m['mujoco']}): {m['steps_per_s']:.0f} steps/s, {m['rtf']:.0f}x real time; "
+            f"nms_gym walker (raw loop) / Walker2d-v5 real-time factor: {one['rtf_per_walker'] / m['rtf']:.2f}"
+        )
+    else:
+        print("Walker2d-v5: skipped (pip install 'nms_gym[bench]')")
+    print(f"load average start {R['loadavg_start']}, end {R['loadavg_end']}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(R, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,314 @@
+"""Walking: the network model's coupling synapses and foot-load sensors, the packaged walking network, fall
+detection, gait metrics of a walk, pushes, and the ``nms-gym walk`` command."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nms_gym._config import ConfigError
+from nms_gym.body import layout
+from nms_gym.loop import ClosedLoop, LoopConfig
+from nms_gym.loop.config import CPGCoupling, LoadSensor, Synapse
+from nms_gym.walking import (
+    WALK_METRIC_NAMES,
+    WalkExperiment,
+    gait_reference,
+    simulate_walk,
+    walk_metrics,
+)
+
+# ----------------------------------------------------------------------------------------------------------------------
+# the network model: synapses and load sensors, bad input
+# ----------------------------------------------------------------------------------------------------------------------
+
+
+def _two_hips(synapse_weights: dict | None = None) -> LoopConfig:
+    """The v1 hip swing (held trunk, no ground) with a second, identical CPG on the left hip."""
+    base = LoopConfig.packaged("hip_swing_v1")
+    r = base.cpgs[0]
+    left = dataclasses.replace(r, name="L_hip", joint="L_hip", flexors=("L_Iliopsoas",), extensors=("L_Glutei",))
+    syn = tuple(Synapse(src, dst, w) for (src, dst), w in (synapse_weights or {}).items())
+    return dataclasses.replace(base, cpgs=(r, left), synapses=syn)
+
+
+def _phase_lag(a: np.ndarray, b: np.ndarray, dt: float) -> float:
+    """Lag of b behind a as a fraction of a's period (0 .. 1), from rising zero crossings of the centred signals."""
+
+    def rises(x):
+        x = x - x.mean()
+        i = np.flatnonzero((x[:-1] < 0) & (x[1:] >= 0))
+        return i * dt
+
+    ra, rb = rises(a), rises(b)
+    period = np.median(np.diff(ra))
+    lags = [((rb[rb >= t][0] - t) / period) % 1.0 for t in ra[:-1] if np.any(rb >= t)]
+    return float(np.median(lags))
+
+
+def test_two_identical_uncoupled_cpgs_swing_in_phase_and_mutual_inhibition_puts_them_in_anti_phase():
+    """The left/right mechanism of walk.toml on the held body: two identical hip CPGs, both kicked to F at t = 0,
+    swing in phase (identical, the body being symmetric); with the flexor half-centres inhibiting each other
+    (w = -2) and the left kick sent to E instead, they lock in anti-phase and stay there (measured lag 0.50 of a
+    period over the last 10 s)."""
+    free = ClosedLoop(_two_hips()).simulate(20.0, sample_dt=0.005)
+    np.testing.assert_array_equal(free.joint("R_hip"), free.joint("L_hip"))
+    cfg = _two_hips({("R_hip.F", "L_hip.F"): -2.0, ("L_hip.F", "R_hip.F"): -2.0})
+    left = cfg.cpgs[1]
+    cfg = dataclasses.replace(cfg, cpgs=(cfg.cpgs[0], dataclasses.replace(left, params=left.params.replace(
+        kick_amplitude=-1.0))))  # fmt: skip
+    tr = ClosedLoop(cfg).simulate(20.0, sample_dt=0.005)
+    late = tr.t >= 10.0
+    lag = _phase_lag(tr.rg(0)[late, 0], tr.rg(1)[late, 0], 0.005)
+    assert lag == pytest.approx(0.5, abs=0.05)
+    # the coupled pair still swings (both hips move more than 0.3 rad peak to peak)
+    for j in ("R_hip", "L_hip"):
+        assert np.ptp(tr.joint(j)[late]) > 0.3
+
+
+def test_a_zero_weight_synapse_changes_nothing():
+    plain = ClosedLoop(_two_hips()).simulate(2.0)
+    zero = ClosedLoop(_two_hips({("R_hip.F", "L_hip.E"): 0.0})).simulate(2.0)
+    np.testing.assert_array_equal(plain.y, zero.y)
+
+
+def test_the_load_sensor_reads_the_foot_force_in_body_weights():
+    """After an advance, each CPG's load input is its foot's vertical ground force / body weight at the last full
+    evaluation (half a substep before the final state: within 3 % of the force at the final state here)."""
+    loop = ClosedLoop(LoopConfig.packaged("walk"))
+    st = loop.initial_state(1)
+    cmd = loop.command_buffer(1)
+    from nms_gym.loop.modifiers import LoopModifiers
+
+    mods = LoopModifiers.neutral(1)
+    loop.advance(st, cmd, mods, 300)
+    grf = loop.body.dynamics(st.y[0, : layout.NSTATES], st.u[0]).grf
+    bw = loop.body.params.body_weight
+    assert bw == pytest.approx(75.0 * 9.81)
+    for c, cpg in enumerate(loop.config.cpgs):
+        want = grf[1 if cpg.load.foot == "R" else 4] / bw
+        assert st.load[0, c] == pytest.approx(want, rel=0.03, abs=0.01)
+    assert max(st.load[0]) > 0.1  # a foot is loaded
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda: Synapse("R_hip", "L_hip.F", -1.0), "synapse.source"),
+        (lambda: Synapse("R_hip.F", "L_hip.X", -1.0), "synapse.target"),
+        (lambda: Synapse("R_hip.F", "R_hip.F", -1.0), "onto itself"),
+        (lambda: Synapse("R_hip.F", "L_hip.F", -1.0, slope_k=0.0), "slope_k"),
+        (lambda: LoadSensor(mn_e=1.0), "no foot"),
+        (lambda: _two_hips({("R_hip.F", "X_hip.F"): -1.0}), r"synapses\[0\].target: unknown CPG 'X_hip'"),
+        (
+            lambda: dataclasses.replace(LoopConfig.packaged("walk"), fixed_trunk=(0.0, 1.0, 0.0), aid=None),
+            "initial_trunk",
+        ),
+        (lambda: WalkExperiment(aid=-0.1), "WalkExperiment.aid"),
+        (lambda: WalkExperiment(duration_s=0.0), "WalkExperiment.duration_s"),
+        (lambda: WalkExperiment(pushes=((1.0, 100.0, 0.0),)), r"pushes\[0\]"),
+    ],
+)
+def test_bad_network_input_names_the_field(make, match):
+    with pytest.raises((ConfigError, ValueError), match=match):
+        make()
+
+
+def test_a_muscle_driven_twice_is_an_error():
+    cfg = LoopConfig.packaged("walk")
+    knee = cfg.cpgs[1]
+    twice = dataclasses.replace(knee, flexors=("R_Hamstrings", "R_Iliopsoas"))
+    with pytest.raises(ConfigError, match=r"R_Iliopsoas is already driven by R_hip\.flexors"):
+        dataclasses.replace(cfg, cpgs=(cfg.cpgs[0], twice, *cfg.cpgs[2:]))
+
+
+def test_a_duplicate_synapse_and_an_unknown_key_are_errors(tmp_path):
+    text = (Path(__file__).resolve().parents[1] / "nms_gym" / "loop" / "walk.toml").read_text()
+    dup = text + '\n[[synapses]]\nsource = "R_hip.F"\ntarget = "L_hip.F"\nweight = -0.5\n'
+    (tmp_path / "dup.toml").write_text(dup)
+    with pytest.raises(ConfigError, match="listed twice"):
+        LoopConfig.from_toml(tmp_path / "dup.toml")
+    bad = text.replace('foot = "R"\nmn_e', 'foot = "R"\nmn_x = 1.0\nmn_e', 1)
+    (tmp_path / "bad.toml").write_text(bad)
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['mn_x'\]"):
+        LoopConfig.from_toml(tmp_path / "bad.toml")
+    foot = text.replace('foot = "R"', 'foot = "right"', 1)
+    (tmp_path / "foot.toml").write_text(foot)
+    with pytest.raises(ConfigError, match="foot"):
+        LoopConfig.from_toml(tmp_path / "foot.toml")
+
+
+def test_walk_toml_drives_every_muscle_once_and_tags_every_value():
+    cfg = LoopConfig.packaged("walk")
+    driven = [m for c in cfg.cpgs for m in (*c.flexors, *c.extensors)]
+    assert sorted(driven) == sorted(layout.MUSCLE_NAMES)
+    assert {c.joint for c in cfg.cpgs} == set(layout.JOINT_NAMES)
+    assert all(c.load.foot == c.name[0] for c in cfg.cpgs)
+    # every number is tagged, except in the left leg's blocks, which mirror the right leg's (the file says so)
+    text = (Path(__file__).resolve().parents[1] / "nms_gym" / "loop" / "walk.toml").read_text()
+    tags = ("[seed", "[author", "[literature", "[tuned", "[design")
+    mirror, checked = False, 0
+    for line in text.splitlines():
+        code = line.split("#", 1)[0].strip()
+        if code in ("[[cpgs]]", "[[synapses]]"):
+            mirror = False
+        key, _, value = code.partition("=")
+        key, value = key.strip(), value.strip()
+        if key in ("name", "source") and value.startswith('"L_'):
+            mirror = True
+        if value and (value[0].isdigit() or value[0] in "-[.") and not value.startswith('["') and not mirror:
+            assert any(tag in line for tag in tags), f"untagged value in walk.toml: {line}"
+            checked += 1
+    assert checked >= 40
+
+
+# ----------------------------------------------------------------------------------------------------------------------
+# the packaged walker
+# ----------------------------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def walk40():
+    run = simulate_walk(WalkExperiment(duration_s=40.0))
+    return run, walk_metrics(run)
+
+
+def test_the_packaged_walker_walks_40_s_with_its_aid(walk40):
+    from nms_gym.walking import walks
+
+    run, m = walk40
+    assert not run.fell, run.fall_reason
+    assert walks(run, m)
+    assert set(m) == set(WALK_METRIC_NAMES)
+    assert m["n_strides"] >= 10
+    # the legs alternate: the left heel strikes half a stride after the right
+    from nms_gym.walking import _events_after
+
+    _, ev = _events_after(run)
+    r, left = ev.right.heel_strikes, ev.left.heel_strikes
+    stride = np.median(np.diff(r))
+    lags = [((left[left > t][0] - t) / stride) for t in r[:-1] if np.any(left > t)]
+    assert np.median(lags) == pytest.approx(0.5, abs=0.08)
+    assert 0.9 < m["stride_time_s"] < 1.3
+    assert m["speed_m_s"] > 0.7
+    # the hip does not sag onto the harness (slack above 0.88 m): the legs carry the body
+    assert run.x[run.t > 20.0, 1].mean() > 0.88
+    # the walker's numbers (40 s, strides after 5 s; README "Walking" has them against the targets)
+    pins = {"speed_m_s": (1.103, 0.02), "stride_time_s": (1.106, 0.01), "stride_length_m": (1.22, 0.02),
+            "hip_rom_deg": (43.3, 1.0), "knee_peak_flexion_deg": (44.7, 1.5), "double_support_pct": (24.3, 1.5),
+            "swing_pct": (37.9, 1.5), "grf_first_peak_bw": (1.44, 0.05), "grf_second_peak_bw": (1.17, 0.05),
+            "corr_hip": (0.776, 0.03)}  # fmt: skip
+    for k, (v, tol) in pins.items():
+        assert m[k] == pytest.approx(v, abs=tol), k
+    # what it does not do: the knee and ankle curves do not follow result21's (README)
+    assert m["corr_knee"] < 0.0 and m["corr_ankle"] < 0.0
+
+
+def test_without_aid_the_walker_falls_and_the_fall_is_reported():
+    run = simulate_walk(WalkExperiment(duration_s=20.0, aid=0.0))
+    assert run.fell
+    assert run.walked_s < 20.0
+    reason = run.fall_reason
+    assert reason.startswith(("hip height", "diverged", "left the muscle")) or "on the ground" in reason
+    m = walk_metrics(run)
+    assert m["fell"] == 1.0 and m["walked_s"] == run.walked_s and m["aid_level"] == 0.0
+
+
+def test_a_push_changes_the_forward_momentum_by_its_impulse():
+    base = simulate_walk(WalkExperiment(duration_s=1.0, sample_dt=0.001))
+    pushed = simulate_walk(WalkExperiment(duration_s=1.0, sample_dt=0.001, pushes=((0.5, 100.0, 0.1),)))
+    k = int(np.searchsorted(base.t, 0.5))
+    np.testing.assert_array_equal(pushed.x[:k], base.x[:k])  # nothing changes before the push
+    dv = pushed.x[k + 1, 9] - base.x[k + 1, 9]
+    assert dv == pytest.approx(100.0 * 0.1 / 75.0, rel=0.1)
+
+
+def test_the_packaged_gait_reference_is_result21s(walking_result21):
+    sys.path.insert(0, str(Path(__file__).resolve().parent / "data"))
+    try:
+        import make_walk_reference
+    finally:
+        sys.path.pop(0)
+    want = make_walk_reference.curves()
+    got = gait_reference()
+    for k in ("hip", "knee", "ankle"):
+        np.testing.assert_allclose(got[k], want[k], atol=1e-6)
+    # result21 in numbers: hip flexion peaks at +0.43 rad at heel strike, the knee flexes to -1.13 rad in swing
+    assert got["hip"][0] == pytest.approx(0.432, abs=0.002)
+    assert math.degrees(-got["knee"].min()) == pytest.approx(64.8, abs=0.2)
+
+
+@pytest.mark.slow
+def test_nms_gym_walk_writes_metrics_json_and_figures(tmp_path):
+    from nms_gym.cli import main
+
+    assert main(["walk", "--out", str(tmp_path), "--duration", "12", "--quick"]) == 0
+    doc = json.loads((tmp_path / "metrics.json").read_text())
+    assert set(doc) == {"experiment", "metrics"}
+    assert doc["experiment"]["duration_s"] == 12.0
+    for k in WALK_METRIC_NAMES:
+        assert k in doc["metrics"]
+    assert doc["metrics"]["walked_s"] == pytest.approx(12.0)
+    for name in ("walk_chronophotograph", "walk_joint_angles", "walk_grf", "walk_excitations", "walk_hip_phase"):
+        assert (tmp_path / f"{name}.png").stat().st_size > 10_000
+    assert (tmp_path / "walk.gif").stat().st_size > 10_000
+
+
+def test_nms_gym_walk_rejects_a_negative_aid(tmp_path, capsys):
+    from nms_gym.cli import main
+
+    assert main(["walk", "--out", str(tmp_path), "--aid", "-0.5", "--quick"]) == 2
+    assert "WalkExperiment.aid" in capsys.readouterr().err
+
+
+def test_a_free_body_network_without_speeds_starts_at_rest_upright():
+    cfg = dataclasses.replace(LoopConfig.packaged("walk"), initial_trunk=None, initial_speeds=None)
+    x0 = ClosedLoop(cfg).initial_state(1).y[0]
+    assert x0[1] == pytest.approx(0.9538)
+    assert np.all(x0[layout.QDOT] == 0.0)
+    assert isinstance(cfg.cpgs[0], CPGCoupling)
+
+
+@pytest.mark.slow
+def test_ros2f_on_the_walkers_own_trajectory_converges_and_the_gait_does_not_depend_on_the_step():
+    """Issue 14 item 1 on a walking trajectory of our own: the walking network from result21's first node, 0.3 s,
+    against a 0.05 ms reference. Measured: 2 ms 0.067, 1 ms (the default) 0.029, 0.5 ms 0.0028 rad: the bound of
+    0.01 rad is met from 0.5 ms, missed at the default step (README). The gait itself is the same at 1 and 0.5 ms:
+    60-s metrics within 1 % (speed) and 1 deg (hip ROM) of each other."""
+
+    def joints(h: float) -> np.ndarray:
+        cfg = dataclasses.replace(LoopConfig.packaged("walk"), substep=h)
+        return ClosedLoop(cfg).simulate(0.3, sample_dt=0.01).y[:, 3:9]
+
+    ref = joints(5e-5)
+    err = {h: float(np.abs(joints(h) - ref).max()) for h in (0.002, 0.001, 0.0005)}
+    assert err[0.0005] < 0.005
+    assert err[0.001] < 0.035  # the measured miss, pinned: a regression shows here
+    assert err[0.002] > err[0.001] > err[0.0005]
+    text = (Path(__file__).resolve().parents[1] / "nms_gym" / "loop" / "walk.toml").read_text()
+    fine = Path(__import__("tempfile").mkdtemp()) / "walk_half_ms.toml"
+    fine.write_text(text.replace("\nsubstep = 0.001 ", "\nsubstep = 0.0005"))
+    a, b = (walk_metrics(simulate_walk(WalkExperiment(network=n, duration_s=40.0))) for n in ("walk", str(fine)))
+    assert b["walked_s"] == a["walked_s"] == 40.0
+    assert b["speed_m_s"] == pytest.approx(a["speed_m_s"], rel=0.02)
+    assert b["stride_time_s"] == pytest.approx(a["stride_time_s"], rel=0.01)
+    assert b["hip_rom_deg"] == pytest.approx(a["hip_rom_deg"], abs=1.5)
+
+
+def test_a_run_without_a_gait_is_not_walking_and_the_lowest_aid_is_searched_downwards():
+    """alpha_MLR = 0 deletes the rhythm at pattern formation: the aided body does not fall (the pitch stabiliser and
+    the harness hold it) but it does not walk either, and ``walks`` says so. The lowest aid that walks 20 s, of 1.0
+    and 0.8, is 1.0 (at 0.8 the walker fails after 8.6 s: measured, README)."""
+    from nms_gym.walking import lowest_aid, walks
+
+    still = simulate_walk(WalkExperiment(duration_s=20.0, alpha_mlr=0.0))
+    m = walk_metrics(still)
+    assert not still.fell
+    assert not walks(still, m)
+    assert lowest_aid(WalkExperiment(), levels=(1.0, 0.8), duration_s=20.0) == 1.0
