@@ -52,7 +52,7 @@ bench: $(STAMP)
 figures: $(STAMP)
 	$(BIN)/nms-gym reproduce --out docs/figures
 
-# The walker (issue 14): 60 s walk, lowest aid, pushes, speed-from-command sweep -> docs/walk (about 2 min)
+# The walker (issue 14): 60 s walk, lowest aid, pushes, speed-from-command sweep -> docs/walk (about 20 s)
 walk: $(STAMP)
 	$(BIN)/nms-gym walk --out docs/walk
 

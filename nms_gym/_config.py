@@ -123,8 +123,7 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], *, where: str | None = N
     try:
         return cls(**kwargs)
     except (ValueError, TypeError) as exc:
-        if isinstance(exc, ConfigError):
-            raise
+        # the dataclass's own check does not know where it was read from: say it (file and table path)
         raise ConfigError(f"{where}: {exc}") from exc
 
 

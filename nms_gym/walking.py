@@ -14,7 +14,8 @@ size artefact).
 stride (:func:`nms_gym.body.aid.aid_work`). :func:`lowest_aid` searches the smallest aid level that still walks a
 given time. A push is the impulse of ``force × duration`` applied to the whole body's forward momentum at one
 instant (the hip's forward speed changes by impulse / body mass; all segments move with the hip coordinate, so the
-body's momentum changes by exactly the impulse): the 0.1 s of the push are compressed to one instant.
+body's momentum changes by exactly the impulse), at the substep nearest its time: the 0.1 s of the push are
+compressed to one instant.
 """
 
 from __future__ import annotations
@@ -94,10 +95,13 @@ class WalkExperiment:
                 raise ValueError(f"WalkExperiment.{name}: expected a positive number of seconds, got {v!r}")
         if not (isinstance(self.settle_s, int | float) and math.isfinite(self.settle_s) and self.settle_s >= 0):
             raise ValueError(f"WalkExperiment.settle_s: expected a number of seconds >= 0, got {self.settle_s!r}")
-        if self.aid is not None and not (isinstance(self.aid, int | float) and 0.0 <= self.aid <= 1.0):
+        def number(v: object) -> bool:
+            return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+        if self.aid is not None and not (number(self.aid) and 0.0 <= self.aid <= 1.0):
             raise ValueError(f"WalkExperiment.aid: expected a level in [0, 1] (0 = no aid), got {self.aid!r}")
-        if self.sigma_s is not None and not (isinstance(self.sigma_s, int | float) and self.sigma_s > 0):
-            raise ValueError(f"WalkExperiment.sigma_s: expected a positive number, got {self.sigma_s!r}")
+        if self.sigma_s is not None and not (number(self.sigma_s) and self.sigma_s > 0):
+            raise ValueError(f"WalkExperiment.sigma_s: expected a positive finite number, got {self.sigma_s!r}")
         if not (isinstance(self.alpha_mlr, int | float) and math.isfinite(self.alpha_mlr) and self.alpha_mlr >= 0):
             raise ValueError(f"WalkExperiment.alpha_mlr: expected a number >= 0, got {self.alpha_mlr!r}")
         for i, p in enumerate(self.pushes):
@@ -155,7 +159,7 @@ class WalkRun:
 
 def _fall_reason(x: np.ndarray, stick: np.ndarray) -> str:
     if x[1] < FALL_HIP_HEIGHT_M:
-        return f"hip height {x[1]:.3f} m < {FALL_HIP_HEIGHT_M} m"
+        return f"hip height {x[1]:.4f} m < {FALL_HIP_HEIGHT_M} m"
     for name in _NON_FOOT_POINTS:
         k = layout.STICK_NAMES.index(name)
         if stick[2 * k + 1] <= _GROUND_MARGIN_M:
@@ -189,10 +193,14 @@ def simulate_walk(exp: WalkExperiment) -> WalkRun:
     k = 0
     for k in range(1, nsamp + 1):
         t_now = float(st.t[0])
-        while pushes and pushes[0][0] < t_now + exp.sample_dt - 1e-12:  # a push within this sample: at its start
-            _, force, dur = pushes.pop(0)
+        done = 0
+        while pushes and pushes[0][0] < t_now + exp.sample_dt - 1e-12:  # a push within this sample: at its substep
+            t_push, force, dur = pushes.pop(0)
+            upto = min(nsub, max(done, round((t_push - t_now) / h)))
+            loop.advance(st, cmd, mods, upto - done)
+            done = upto
             st.y[0, layout.QDOT.start] += force * dur / mass
-        loop.advance(st, cmd, mods, nsub)
+        loop.advance(st, cmd, mods, nsub - done)
         if st.status[0]:
             reason = f"diverged (non-finite state near t = {float(st.t[0]):.3f} s)"
             k -= 1
@@ -231,6 +239,8 @@ def walk_metrics(run: WalkRun) -> dict[str, float]:
     values: dict[str, float] = dict.fromkeys(WALK_METRIC_NAMES, math.nan)
     aid = run.loop.body.aid
     values.update(walked_s=run.walked_s, fell=float(run.fell), aid_level=0.0 if aid is None else aid.aid)
+    if aid is None or aid.aid == 0:
+        values["aid_work_j_per_stride"] = values["aid_positive_work_j_per_stride"] = 0.0
     if keep.sum() < 2:
         values["n_strides"] = 0.0
         return values
@@ -248,8 +258,6 @@ def walk_metrics(run: WalkRun) -> dict[str, float]:
         if hs.size >= 2:
             values["aid_work_j_per_stride"] = float(np.mean(w.stride_work))
             values["aid_positive_work_j_per_stride"] = float(np.mean(w.stride_positive_work))
-    else:
-        values["aid_work_j_per_stride"] = values["aid_positive_work_j_per_stride"] = 0.0
     return values
 
 
@@ -450,10 +458,12 @@ def command_sweep(exp: WalkExperiment, sigma_s: tuple[float, ...] = (), alpha_ml
 
 def largest_push(exp: WalkExperiment, direction: float,
                  forces: tuple[float, ...] = (25, 50, 100, 150, 200, 250, 300, 400, 500, 700, 1000),
-                 duration_s: float = 0.1, after_s: float = 6.0) -> tuple[float, float]:  # fmt: skip
+                 duration_s: float = 0.1, after_s: float = 10.0) -> tuple[float, float]:  # fmt: skip
     """The largest of ``forces`` (N, tried upwards; ``direction`` +1 forward, −1 backward), applied for
-    ``duration_s`` at the first right mid-stance after ``exp.settle_s``, after which it still walks (:func:`walks`)
-    for ``after_s``; returns (that force or 0, the push time s)."""
+    ``duration_s`` at the first right mid-stance after ``exp.settle_s``, after which it still walks (:func:`walks`,
+    judged on the strides from 1 s after the push to ``after_s`` after it: no fall, a gait, >= 0.5 m/s); returns
+    (that force or 0, the push time s). The push is an impulse (module docstring); the walker's aid, guidance
+    included, acts throughout."""
     base = simulate_walk(dataclasses.replace(exp, duration_s=exp.settle_s + 3.0))
     _, ev = _events_after(base)
     hs, to = ev.right.heel_strikes, ev.right.toe_offs
@@ -463,7 +473,7 @@ def largest_push(exp: WalkExperiment, direction: float,
     t_push = 0.5 * (hs[0] + later[0]) if later.size else hs[0] + 0.3
     best = 0.0
     for f in sorted(forces):
-        run = simulate_walk(dataclasses.replace(exp, duration_s=t_push + after_s,
+        run = simulate_walk(dataclasses.replace(exp, duration_s=t_push + after_s, settle_s=t_push + 1.0,
                                                 pushes=((t_push, direction * f, duration_s),)))  # fmt: skip
         if not walks(run):
             break

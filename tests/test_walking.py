@@ -15,7 +15,7 @@ import pytest
 from nms_gym._config import ConfigError
 from nms_gym.body import layout
 from nms_gym.loop import ClosedLoop, LoopConfig
-from nms_gym.loop.config import CPGCoupling, LoadSensor, Synapse
+from nms_gym.loop.config import LoadSensor, Synapse
 from nms_gym.walking import (
     WALK_METRIC_NAMES,
     WalkExperiment,
@@ -52,24 +52,44 @@ def _phase_lag(a: np.ndarray, b: np.ndarray, dt: float) -> float:
     return float(np.median(lags))
 
 
-def test_two_identical_uncoupled_cpgs_swing_in_phase_and_mutual_inhibition_puts_them_in_anti_phase():
-    """The left/right mechanism of walk.toml on the held body: two identical hip CPGs, both kicked to F at t = 0,
-    swing in phase (identical, the body being symmetric); with the flexor half-centres inhibiting each other
-    (w = -2) and the left kick sent to E instead, they lock in anti-phase and stay there (measured lag 0.50 of a
-    period over the last 10 s)."""
-    free = ClosedLoop(_two_hips()).simulate(20.0, sample_dt=0.005)
-    np.testing.assert_array_equal(free.joint("R_hip"), free.joint("L_hip"))
-    cfg = _two_hips({("R_hip.F", "L_hip.F"): -2.0, ("L_hip.F", "R_hip.F"): -2.0})
-    left = cfg.cpgs[1]
-    cfg = dataclasses.replace(cfg, cpgs=(cfg.cpgs[0], dataclasses.replace(left, params=left.params.replace(
-        kick_amplitude=-1.0))))  # fmt: skip
-    tr = ClosedLoop(cfg).simulate(20.0, sample_dt=0.005)
-    late = tr.t >= 10.0
-    lag = _phase_lag(tr.rg(0)[late, 0], tr.rg(1)[late, 0], 0.005)
-    assert lag == pytest.approx(0.5, abs=0.05)
-    # the coupled pair still swings (both hips move more than 0.3 rad peak to peak)
-    for j in ("R_hip", "L_hip"):
-        assert np.ptp(tr.joint(j)[late]) > 0.3
+def test_mutual_inhibition_of_the_hip_flexors_puts_two_cpgs_in_anti_phase():
+    """The left/right mechanism of walk.toml on the held body: two identical hip CPGs, the left one's start pulse 0.1 s
+    after the right one's. Uncoupled they stay near in phase (measured lag 0.087 of a period over 20-30 s); with the
+    flexor half-centres inhibiting each other (w = -2) they lock in anti-phase (0.498), whatever the start. (Two
+    CPGs kicked at the same time stay identical either way: the symmetric state is invariant.)"""
+    base = _two_hips()
+    r, left = base.cpgs
+    late_left = dataclasses.replace(left, params=left.params.replace(kick_onset=0.1))
+
+    def lag(weight: float) -> tuple[float, object]:
+        syn = {("R_hip.F", "L_hip.F"): weight, ("L_hip.F", "R_hip.F"): weight} if weight else None
+        cfg = dataclasses.replace(_two_hips(syn), cpgs=(r, late_left))
+        tr = ClosedLoop(cfg).simulate(30.0, sample_dt=0.005)
+        late = tr.t >= 20.0
+        return _phase_lag(tr.rg(0)[late, 0], tr.rg(1)[late, 0], 0.005), tr
+
+    free, _ = lag(0.0)
+    coupled, tr = lag(-2.0)
+    assert free == pytest.approx(0.087, abs=0.03)
+    assert coupled == pytest.approx(0.5, abs=0.03)
+    for j in ("R_hip", "L_hip"):  # the coupled pair still swings
+        assert np.ptp(tr.joint(j)[tr.t >= 20.0]) > 0.3
+    same = ClosedLoop(_two_hips()).simulate(5.0)
+    np.testing.assert_array_equal(same.joint("R_hip"), same.joint("L_hip"))
+
+
+def test_the_walker_needs_its_left_right_inhibition():
+    """In walk.toml the start pulses set the initial anti-phase; the hip flexors' mutual inhibition keeps it: with
+    its weight set to 0 the walker fails within 30 s (measured: a Soleus shortens to nothing at 22.9 s)."""
+    text = (Path(__file__).resolve().parents[1] / "nms_gym" / "loop" / "walk.toml").read_text()
+    assert text.count("weight = -2.343") == 2
+    path = Path(__import__("tempfile").mkdtemp()) / "walk_no_lr.toml"
+    path.write_text(text.replace("weight = -2.343", "weight = 0.0"))
+    from nms_gym.walking import walks
+
+    run = simulate_walk(WalkExperiment(network=str(path), duration_s=30.0))
+    assert run.fell and run.walked_s < 30.0
+    assert not walks(run)
 
 
 def test_a_zero_weight_synapse_changes_nothing():
@@ -79,8 +99,9 @@ def test_a_zero_weight_synapse_changes_nothing():
 
 
 def test_the_load_sensor_reads_the_foot_force_in_body_weights():
-    """After an advance, each CPG's load input is its foot's vertical ground force / body weight at the last full
-    evaluation (half a substep before the final state: within 3 % of the force at the final state here)."""
+    """After an advance, ``state.load`` holds each CPG's foot vertical ground force / body weight at the last full
+    evaluation (the last substep's second ROS2 stage, at the predictor state y + h k1: within 3 % of the force at the
+    final state here); its delay line holds the same samples, 5 ms of them read back as the sensors' input."""
     loop = ClosedLoop(LoopConfig.packaged("walk"))
     st = loop.initial_state(1)
     cmd = loop.command_buffer(1)
@@ -95,6 +116,10 @@ def test_the_load_sensor_reads_the_foot_force_in_body_weights():
         want = grf[1 if cpg.load.foot == "R" else 4] / bw
         assert st.load[0, c] == pytest.approx(want, rel=0.03, abs=0.01)
     assert max(st.load[0]) > 0.1  # a foot is loaded
+    # the newest sample of the delay line is the load at the last substep's first stage: close to the final one
+    newest = st.lhist[0, :, (st.hpos[0] - 1) % st.lhist.shape[2]]
+    np.testing.assert_allclose(newest, st.load[0], rtol=0.05, atol=0.01)
+    assert loop.network.load_delay[0] == pytest.approx(5.0)  # 5 ms at 1 ms substeps
 
 
 @pytest.mark.parametrize(
@@ -272,7 +297,6 @@ def test_a_free_body_network_without_speeds_starts_at_rest_upright():
     x0 = ClosedLoop(cfg).initial_state(1).y[0]
     assert x0[1] == pytest.approx(0.9538)
     assert np.all(x0[layout.QDOT] == 0.0)
-    assert isinstance(cfg.cpgs[0], CPGCoupling)
 
 
 @pytest.mark.slow
@@ -280,7 +304,7 @@ def test_ros2f_on_the_walkers_own_trajectory_converges_and_the_gait_does_not_dep
     """Issue 14 item 1 on a walking trajectory of our own: the walking network from result21's first node, 0.3 s,
     against a 0.05 ms reference. Measured: 2 ms 0.067, 1 ms (the default) 0.029, 0.5 ms 0.0028 rad: the bound of
     0.01 rad is met from 0.5 ms, missed at the default step (README). The gait itself is the same at 1 and 0.5 ms:
-    60-s metrics within 1 % (speed) and 1 deg (hip ROM) of each other."""
+    40-s metrics within 2 % (speed), 1 % (stride time) and 1.5 deg (hip ROM) of each other."""
 
     def joints(h: float) -> np.ndarray:
         cfg = dataclasses.replace(LoopConfig.packaged("walk"), substep=h)
@@ -294,6 +318,7 @@ def test_ros2f_on_the_walkers_own_trajectory_converges_and_the_gait_does_not_dep
     text = (Path(__file__).resolve().parents[1] / "nms_gym" / "loop" / "walk.toml").read_text()
     fine = Path(__import__("tempfile").mkdtemp()) / "walk_half_ms.toml"
     fine.write_text(text.replace("\nsubstep = 0.001 ", "\nsubstep = 0.0005"))
+    assert LoopConfig.from_toml(fine).substep == 0.0005
     a, b = (walk_metrics(simulate_walk(WalkExperiment(network=n, duration_s=40.0))) for n in ("walk", str(fine)))
     assert b["walked_s"] == a["walked_s"] == 40.0
     assert b["speed_m_s"] == pytest.approx(a["speed_m_s"], rel=0.02)

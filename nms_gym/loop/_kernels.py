@@ -49,7 +49,6 @@ from ..neural.params import P_SN_ALPHA_E, P_SN_ALPHA_F, P_SN_THETA_E, P_SN_THETA
 LANES = 64  # environments per block in loop_run (the body's work block is then nwork * 64 * 8 bytes)
 NLAY = 6  # recorded layer outputs per CPG, in this order:
 L_PF_F, L_PF_E, L_MN_F, L_MN_E, L_SN_F, L_SN_E = range(NLAY)
-HIST_LEN = 256  # substeps of joint-angle history kept for the sensory delay line (0.256 s at 1 ms)
 # modifier block rows (per lane): MN gain (nu) | tonic excitation (nu) | tremor amplitude (nu) | tremor phase (nu)
 # | tremor frequency (1)
 MOD_GAIN, MOD_TONIC, MOD_TAMP, MOD_TPHASE = 0, 1, 2, 3  # row = kind * nu + muscle

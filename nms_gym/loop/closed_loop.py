@@ -16,8 +16,8 @@ from ..neural.command import N_COMMAND, neutral_command, write_packed
 from ..neural.cpg import N_CPG_STATES
 from ..neural.params import C_HEADER, N_PARAMS
 from . import _kernels as K
-from ._kernels import HIST_LEN, L_MN_E, L_MN_F, L_PF_E, L_PF_F, L_SN_E, L_SN_F, NLAY, LoopState, Network
-from .config import LoopConfig
+from ._kernels import L_MN_E, L_MN_F, L_PF_E, L_PF_F, L_SN_E, L_SN_F, NLAY, LoopState, Network
+from .config import HIST_LEN, LoopConfig
 from .modifiers import LoopModifiers
 
 __all__ = [
@@ -147,12 +147,7 @@ class ClosedLoop:
     def _load_delay_substeps(self, load_row: np.ndarray) -> float:
         if not np.any(load_row >= 0):
             return 0.0
-        d = self.config.load_delay / self.h
-        if not 1.0 - 1e-9 <= d <= HIST_LEN - 2:
-            top = (HIST_LEN - 2) * self.h
-            raise ValueError(f"LoopConfig.load_delay: expected {self.h:g} s (one substep) to {top:g} s, got "
-                             f"{self.config.load_delay!r}")  # fmt: skip
-        return max(d, 1.0)
+        return max(self.config.load_delay / self.h, 1.0)  # (range checked by LoopConfig)
 
     def _loads(self, x: np.ndarray) -> np.ndarray:
         """Each CPG's load-sensor input (body weights) at body state ``x`` (0 without a sensor)."""

@@ -22,6 +22,9 @@ from ..body import layout
 from ..body.aid import AidParams
 from ..neural import CPGParams
 
+HIST_LEN = 256
+"""Substeps of sensory history the loop keeps per CPG (the joint-angle and foot-load delay lines: 0.256 s at 1 ms)."""
+
 
 @dataclass(frozen=True)
 class SideParams:
@@ -141,8 +144,8 @@ class LoopConfig:
     initial_joint_angles: tuple[float, float, float, float, float, float]  # rad, R hip knee ankle, L hip knee ankle
     cpgs: tuple[CPGCoupling, ...]
     synapses: tuple[Synapse, ...] = ()  # coupling synapses between the CPGs' rhythm generators
-    # s, the foot-load sensors' delay (afferent + spinal), a multiple of substep, >= substep: a fixed delay keeps the
-    # sensed load independent of the step (read at each ROS2 stage's own delayed time: second-order consistent)
+    # s, the foot-load sensors' delay (afferent + spinal), from one substep to HIST_LEN - 2 substeps (fractions of a
+    # substep are interpolated): a fixed delay keeps the sensed load independent of the step
     load_delay: float = 0.005
     # free body only: the trunk's start (hip x m, hip y m, trunk angle rad; None = upright, hip at 0.9538 m) and the
     # nine generalised speeds at the start (m/s, rad/s; None = at rest)
@@ -187,8 +190,15 @@ class LoopConfig:
                 if cpg not in names:
                     raise ConfigError(f"LoopConfig.synapses[{i}].{end}: unknown CPG {cpg!r}; the CPGs are {names}")
         pairs = [(s.source, s.target) for s in self.synapses]
-        if len(set(pairs)) != len(pairs):
-            raise ConfigError("LoopConfig.synapses: a source -> target pair is listed twice (give one weight)")
+        twice = sorted({p for p in pairs if pairs.count(p) > 1})
+        if twice:
+            raise ConfigError(f"LoopConfig.synapses: {twice[0][0]} -> {twice[0][1]} is listed twice (give one weight)")
+        if any(c.load.foot for c in self.cpgs) and not (
+            self.substep * (1.0 - 1e-9) <= self.load_delay <= (HIST_LEN - 2) * self.substep
+        ):
+            top = (HIST_LEN - 2) * self.substep
+            raise ConfigError(f"LoopConfig.load_delay: expected one substep ({self.substep:g} s) to {HIST_LEN - 2} "
+                              f"substeps ({top:g} s, the delay line), got {self.load_delay!r}")  # fmt: skip
 
     @classmethod
     def from_toml(cls, path: str | Path) -> LoopConfig:

@@ -147,6 +147,7 @@ def sq(v: float, target: float, scale: float) -> float:
 
 
 LOW_AID = float(__import__("os").environ.get("TUNE_LOW_AID", "0"))  # also try to walk at this aid level (0: off)
+LOW_DUR = float(__import__("os").environ.get("TUNE_LOW_DUR", "10"))  # s, for so long
 
 
 def cost(x: np.ndarray, duration: float, tmp: Path) -> tuple[float, dict]:
@@ -155,8 +156,8 @@ def cost(x: np.ndarray, duration: float, tmp: Path) -> tuple[float, dict]:
     extra = 0.0
     if LOW_AID > 0:
         try:
-            low = simulate_walk(WalkExperiment(network=str(tmp), duration_s=10.0, sigma_s=sigma, aid=LOW_AID))
-            extra = 3.0 * (10.0 - low.walked_s)
+            low = simulate_walk(WalkExperiment(network=str(tmp), duration_s=LOW_DUR, sigma_s=sigma, aid=LOW_AID))
+            extra = 3.0 * (LOW_DUR - low.walked_s) * 10.0 / LOW_DUR + (0.0 if walks(low) else 15.0)
         except Exception:
             extra = 30.0
     try:
