@@ -174,14 +174,14 @@ def _write_sweep(rows: list[dict], out: Path) -> Path:
     )
     fig, axs = new_figure(1, 2, figsize=(10, 3.8))
     for ax, knob in zip(axs, ("sigma_s", "alpha_mlr"), strict=True):
-        sel = [r for r in rows if r["knob"] == knob and not r["fell"]]
+        sel = [r for r in rows if r["knob"] == knob and r["walks"]]
         v = [r["value"] for r in sel]
         ax.plot(v, [r["speed_m_s"] for r in sel], "o-", label="speed (m/s)")
         ax.plot(v, [r["stride_length_m"] for r in sel], "s-", label="stride length (m)")
         ax.plot(v, [r["cadence_steps_min"] / 100.0 for r in sel], "^-", label="cadence (100 steps/min)")
-        fell = [r["value"] for r in rows if r["knob"] == knob and r["fell"]]
-        if fell:
-            ax.plot(fell, [0.0] * len(fell), "rx", label="fell")
+        failed = [r["value"] for r in rows if r["knob"] == knob and not r["walks"]]
+        if failed:
+            ax.plot(failed, [0.0] * len(failed), "rx", label="fell or did not walk")
         ax.set_xlabel(knob.replace("alpha_mlr", "alpha_MLR"))
         ax.legend(frameon=False, fontsize=8)
     fig.tight_layout()

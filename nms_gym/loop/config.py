@@ -54,7 +54,8 @@ class LoadSensor:
     off while the leg is loaded: "no swing before unloading", the load rule of insect and cat stepping). L reaches
     the CPG after the network's ``load_delay`` (afferent conduction + spinal synapses): a delay line sampled at
     every substep start (the force of the ROS2 stage evaluated at that state) and read, by linear interpolation, at
-    each stage's own delayed time, so that the delay does not depend on the step and the loop stays second-order.
+    each stage's own delayed time, so that the delay does not depend on the step (read half a step late instead, the
+    sensed load would lag by an amount that shrinks with the step: a first-order error).
     """
 
     foot: Literal["", "R", "L"] = ""  # "" = no load sensor
