@@ -206,7 +206,7 @@ def simulate_walk(exp: WalkExperiment) -> WalkRun:
             k -= 1
             break
         t[k], x[k], u[k], layers[k] = st.t[0], st.y[0, : layout.NSTATES], st.u[0], st.layers[0]
-        if np.any(x[k, layout.LCE] <= 0.0):  # finite but outside the muscle model's domain: numerically failed
+        if np.any(x[k, layout.LCE] <= 0.0):  # finite but outside the muscle model's domain: the run cannot go on
             bad = layout.MUSCLE_NAMES[int(np.argmin(x[k, layout.LCE]))]
             reason = f"left the muscle model's domain (CE length of {bad} <= 0 near t = {t[k]:.3f} s)"
             k -= 1
