@@ -61,6 +61,7 @@ __all__ = [
     "register_task_kernels",
     "task_observe",
     "task_step",
+    "write_observation",
 ]
 
 NUMERICAL_FAILURE = 1
@@ -114,6 +115,15 @@ def map_actions(action, clipped, low, half_range, physical, steps):
             physical[i, j] = low[j] + (a + 1.0) * half_range[j]
         steps[i] += 1
     return -1
+
+
+@nb.njit(cache=True, inline="always")
+def write_observation(row, scale, low, high, out, i):
+    """Row ``i`` of the float32 observations ``out`` = the raw values ``row`` divided by their scale and clipped to
+    [low, high]: the normalisation an :class:`ObsEntry` table declares (``scale``, ``low``, ``high`` as float64
+    arrays, e.g. from :func:`observation_bounds`)."""
+    for k in range(row.shape[0]):
+        out[i, k] = np.float32(min(max(row[k] / scale[k], low[k]), high[k]))
 
 
 def observation_bounds(entries: Sequence[ObsEntry]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

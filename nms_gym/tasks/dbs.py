@@ -43,7 +43,7 @@ from .._structs import KernelStruct, StructType, declare_struct
 from ..body import layout
 from ..loop import LoopConfig, LoopState
 from ._swing import grown_trace, reset_swing, swing_arrays, trace_metrics, update_swing
-from .base import ObsEntry, Task, TaskKernels, observation_bounds, register_task_kernels
+from .base import ObsEntry, Task, TaskKernels, observation_bounds, register_task_kernels, write_observation
 
 __all__ = ["DBSParams", "DBSTask"]
 
@@ -192,8 +192,7 @@ def _observe(ks, st, prev_action, out):
         row[5] = bg[i, 2]
         row[6] = prev_action[i, 0]
         row[7] = prev_action[i, 1]
-        for k in range(N_OBS):
-            out[i, k] = np.float32(min(max(row[k] / _OBS_SCALE[k], _OBS_LOW[k]), _OBS_HIGH[k]))
+        write_observation(row, _OBS_SCALE, _OBS_LOW, _OBS_HIGH, out, i)
 
 
 register_task_kernels(DBSKernelState, TaskKernels(step=_step, observe=_observe))

@@ -46,7 +46,7 @@ from ..body import layout
 from ..loop import LoopConfig, LoopState
 from ..loop.closed_loop import L_MN_E, L_MN_F, L_PF_E, L_PF_F
 from ._swing import grown_trace, reset_swing, swing_arrays, trace_metrics, update_swing
-from .base import ObsEntry, Task, TaskKernels, observation_bounds, register_task_kernels
+from .base import ObsEntry, Task, TaskKernels, observation_bounds, register_task_kernels, write_observation
 
 __all__ = ["HipSwingParams", "HipSwingTask", "HipSwingV1Task"]
 
@@ -273,9 +273,7 @@ def _observe(ks, st, prev_action, out):
         row[23] = amp_est[i]
         for k in range(4):
             row[24 + k] = prev_action[i, k]
-        for k in range(N_OBS):
-            v = row[k] / _OBS_SCALE[k]
-            out[i, k] = np.float32(min(max(v, _OBS_LOW[k]), _OBS_HIGH[k]))
+        write_observation(row, _OBS_SCALE, _OBS_LOW, _OBS_HIGH, out, i)
 
 
 register_task_kernels(HipSwingKernelState, TaskKernels(step=_step, observe=_observe))
