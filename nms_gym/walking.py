@@ -32,7 +32,7 @@ import numpy as np
 
 from .body import layout
 from .body.aid import aid_work
-from .gait import GaitRecording, detect_events, gait_metrics
+from .gait import GaitEvents, GaitRecording, detect_events, gait_metrics
 from .loop import ClosedLoop, LoopConfig
 from .loop.modifiers import LoopModifiers
 from .neural import MLRCommand
@@ -244,15 +244,15 @@ def walk_metrics(run: WalkRun) -> dict[str, float]:
     if keep.sum() < 2:
         values["n_strides"] = 0.0
         return values
-    t, xs, grf = run.t[keep], run.x[keep], run.grf[keep]
-    rec = GaitRecording.from_gait2de(t, xs, grf, body_mass_kg=run.loop.body.params.body_mass)
-    m = gait_metrics(rec, reference=gait_reference()).as_dict()
+    rec, ev = _events_after(run)  # (the events once, for the metrics and the aid's strides)
+    t, xs = rec.t, run.x[keep]
+    m = gait_metrics(rec, reference=gait_reference(), events=ev).as_dict()
     m["cadence_steps_min"] = m.pop("cadence_steps_per_min")
     for k in WALK_METRIC_NAMES:
         if k in m:
             values[k] = m[k]
     if aid is not None and aid.aid > 0:
-        hs = detect_events(rec).right.heel_strikes
+        hs = ev.right.heel_strikes
         hs = hs[(hs >= t[0]) & (hs <= t[-1])]
         w = aid_work(t, xs, aid, run.loop.body.params, heel_strikes=hs if hs.size >= 2 else None)
         if hs.size >= 2:
@@ -299,7 +299,8 @@ NORMAL_EMG_WINDOWS: dict[str, tuple[tuple[float, float], ...]] = {
 }
 
 
-def _events_after(run: WalkRun):
+def _events_after(run: WalkRun) -> tuple[GaitRecording, GaitEvents]:
+    """The recording from ``settle_s`` on (as :func:`walk_metrics` measures it) and its gait events."""
     keep = run.t >= min(run.experiment.settle_s, run.t[-1])
     rec = GaitRecording.from_gait2de(
         run.t[keep], run.x[keep], run.grf[keep], body_mass_kg=run.loop.body.params.body_mass

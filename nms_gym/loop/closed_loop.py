@@ -150,12 +150,13 @@ class ClosedLoop:
         return max(self.config.load_delay / self.h, 1.0)  # (range checked by LoopConfig)
 
     def _loads(self, x: np.ndarray) -> np.ndarray:
-        """Each CPG's load-sensor input (body weights) at body state ``x`` (0 without a sensor)."""
+        """Each CPG's load-sensor input (body weights) at body states ``x`` (..., 50): (..., n_cpg), 0 without a
+        sensor (the ground reaction does not depend on the excitations: evaluated with none)."""
         rows = self.network.load_row
         if not np.any(rows >= 0):
-            return np.zeros(self.n_cpg)
-        grf = self.body.dynamics(x, np.zeros(layout.NMUS)).grf
-        return np.where(rows >= 0, grf[np.maximum(rows - O_GRF, 0)] * self.network.load_scale[0], 0.0)
+            return np.zeros((*x.shape[:-1], self.n_cpg))
+        grf = self.body.dynamics(x, np.zeros((*x.shape[:-1], layout.NMUS))).grf
+        return np.where(rows >= 0, grf[..., np.maximum(rows - O_GRF, 0)] * self.network.load_scale[0], 0.0)
 
     def reset_rows(self, state: LoopState, mask: np.ndarray) -> None:
         """Reset the selected rows of ``state`` to the initial state."""
@@ -171,9 +172,9 @@ class ClosedLoop:
         y[rows, layout.LCE] = self.body.equilibrium_lce(y[rows, layout.Q], y[rows, layout.ACT])
         state.hist[rows] = y[rows][:, self.network.jdof][:, :, None]
         if np.any(self.network.load_row >= 0):
-            for r in np.atleast_1d(np.arange(y.shape[0])[rows]):
-                state.load[r] = self._loads(y[r, : layout.NSTATES])
-                state.lhist[r] = state.load[r][:, None]
+            load = self._loads(y[rows, : layout.NSTATES])
+            state.load[rows] = load
+            state.lhist[rows] = load[..., None]
 
     def refresh_outputs(self, state: LoopState, rows: np.ndarray, packed_commands: np.ndarray,
                         mods: LoopModifiers) -> None:  # fmt: skip
