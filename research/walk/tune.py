@@ -64,17 +64,21 @@ PARAMS = [
 ]
 
 
+def synapse_param(source: str, target: str) -> str:
+    """The ``("syn", ...)`` parameter that sets a synapse's weight (both legs alike): "lr" for the hip flexors' mutual
+    inhibition, "hipE_kneeF" for hip E -> knee F, else the target joint ("knee", "ankle": hip -> same-named
+    half-centre)."""
+    if source.endswith("hip.F") and target.endswith("hip.F"):
+        return "lr"
+    if source.endswith("hip.E") and target.endswith("knee.F"):
+        return "hipE_kneeF"
+    return target.split(".")[0][2:]
+
+
 def _get(raw: dict, path: tuple) -> float:
     joint, table, key = (*path, "")[:3]
     if joint == "syn":
-        for s in raw["synapses"]:
-            if table == "hipE_kneeF":
-                if s["source"] == "R_hip.E" and s["target"] == "R_knee.F":
-                    return s["weight"]
-            elif (table == "lr" and s["source"].endswith("hip.F") and s["target"].endswith("hip.F")) or (
-                s["source"] == "R_hip.F" and s["target"] == f"R_{table}.F"
-            ):
-                return s["weight"]
+        return next(s["weight"] for s in raw["synapses"] if synapse_param(s["source"], s["target"]) == table)
     if joint == "cmd":
         return 10.0
     c = next(c for c in raw["cpgs"] if c["name"] == f"R_{joint}")
@@ -93,13 +97,7 @@ def apply(x: np.ndarray) -> tuple[dict, float]:
             sigma = v
         elif joint == "syn":
             for s in raw["synapses"]:
-                src, tgt = s["source"], s["target"]
-                cross = src.endswith("hip.E") and tgt.endswith("knee.F")
-                if table == "lr" and src.endswith("hip.F") and tgt.endswith("hip.F"):
-                    s["weight"] = v
-                elif table == "hipE_kneeF" and cross:
-                    s["weight"] = v
-                elif table not in ("lr", "hipE_kneeF") and not cross and tgt.split(".")[0][2:] == table:
+                if synapse_param(s["source"], s["target"]) == table:
                     s["weight"] = v
         else:
             for c in raw["cpgs"]:
