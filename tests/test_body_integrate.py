@@ -14,7 +14,7 @@ from nms_gym.body.excitations import alternating_hip_swing as alternating_swing
 from nms_gym.body.excitations import piecewise_linear
 from nms_gym.body.integrate import DEFAULT_DT
 from nms_gym.body.params import S_CE_W
-from nms_gym.body.physics import contact_friction_slope, contact_point_force
+from nms_gym.body.physics import contact_friction_damping, contact_point_force
 
 HELD = (0.0, 1.0, 0.0)
 HELD_SWING_ERR_RAD = 0.0046  # max joint-angle error of the 3 s held swing at 1 ms vs 1/10 ms before ROS2-F (and now)
@@ -114,7 +114,7 @@ def free_reference():
 
 @pytest.mark.parametrize(
     ("name", "t_judge", "ce_min_rad"),
-    # measured at 1 ms, ROS2-F / CE-only W: replay 0.0027 / 0.087, stand_sway 0.0011 / 0.077, drop 0.0018 / 0.023
+    # measured at 1 ms, ROS2-F / CE-only W: replay 0.0032 / 0.087, stand_sway 0.0012 / 0.077, drop 0.0018 / 0.023
     [("replay", 0.3, 0.05), ("stand_sway", 1.0, 0.05), ("drop", 0.5, 0.015)],
 )
 def test_free_body_in_contact_matches_converged_reference_at_default_step(free_reference, name, t_judge,
@@ -160,20 +160,27 @@ def test_friction_in_w_only_for_a_free_body_with_ground():
     assert not kernels.friction_in_w(ce)
 
 
-@pytest.mark.parametrize("slip", [-4.0, -0.5, 0.0, 0.3, 1.0, 3.0])
-def test_friction_slope_is_minus_the_derivative_of_the_friction_force(slip):
-    """d = −∂F_x/∂ẋ at fixed height and vertical speed (the slope ROS2-F puts in W), at slip speeds ẋ = slip·v0;
-    clipped at 0 off the ground."""
+@pytest.mark.parametrize("slip", [-4.0, -0.5, -1e-4, 0.0, 2e-3, 0.3, 1.0, 3.0])
+def test_friction_damping_is_the_secant_of_the_friction_force(slip):
+    """d = −F_x/ẋ at slip speeds ẋ = slip·v0 (the damping ROS2-F puts in W): the secant of the friction force,
+    equal to its slope −∂F_x/∂ẋ = μ F_y/(2 v0) at ẋ = 0 (also on the series branch near 0), above the slope
+    elsewhere; clipped at 0 off the ground."""
     c = Gait2deParams.default().contact
     args = (c.stiffness, c.damping, c.linear_term, c.friction, c.v0)
     y, vx, vy, dv = -0.01, slip * c.v0, -0.05, 1e-5 * c.v0
-    fy = contact_point_force(y, vx, vy, *args)[1]
-    d = contact_friction_slope(y, vx, vy, *args)
-    fx_plus = contact_point_force(y, vx + dv, vy, *args)[0]
-    fx_minus = contact_point_force(y, vx - dv, vy, *args)[0]
+    fx, fy = contact_point_force(y, vx, vy, *args)
+    d = contact_friction_damping(y, vx, vy, *args)
+    slope = -(contact_point_force(y, vx + dv, vy, *args)[0] - contact_point_force(y, vx - dv, vy, *args)[0]) / (2 * dv)
     assert fy > 0.0 and d > 0.0
-    assert d == pytest.approx(-(fx_plus - fx_minus) / (2 * dv), rel=1e-5)
-    assert contact_friction_slope(0.01, vx, vy, *args) == 0.0  # in the air F_y < 0 (the 1 N/m term): clipped
+    if slip == 0.0:
+        assert d == pytest.approx(c.friction * fy / (2 * c.v0), rel=1e-12)
+        assert d == pytest.approx(slope, rel=1e-6)
+    else:
+        assert d == pytest.approx(-fx / vx, rel=1e-9)
+        assert d >= slope * (1 - 1e-6)
+    if abs(slip) >= 3.0:  # sliding (|ẋ| = 3 v0: tanh(1.5) = 0.91 of μ F_y): the slope is below a third of the secant
+        assert slope < d / 3
+    assert contact_friction_damping(0.01, vx, vy, *args) == 0.0  # in the air F_y < 0 (the 1 N/m term): clipped
 
 
 @nb.njit(cache=True, error_model="numpy")

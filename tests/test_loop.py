@@ -129,9 +129,10 @@ def test_free_trunk_loop_batched_equals_single_runs_bit_for_bit(walking_result21
 
 
 def test_free_trunk_loop_in_contact_is_accurate_at_the_default_substep(walking_result21):
-    """The loop's ROS2 stage is the body's: with a free trunk in ground contact it carries the friction slope in W.
+    """The loop's ROS2 stage is the body's: with a free trunk in ground contact it carries the ground friction in W.
     Over 0.3 s from result21's first node, the 1 ms loop stays within 0.01 rad of a 50x finer one in every joint
-    angle (measured 0.0012 rad); with the CE-only W from before ROS2-F the same loop is 0.026 rad off."""
+    angle (measured 0.0019 rad; 0.0012 with the friction slope instead of its secant); with the CE-only W from
+    before ROS2-F the same loop is 0.026 rad off."""
     coarse, st = _free_loop_at_walking_start(walking_result21, [0])
     ce, st_ce = _free_loop_at_walking_start(walking_result21, [0], ce_only_w=True)
     fine, st_f = _free_loop_at_walking_start(walking_result21, [0], substep=coarse.h / 50)

@@ -226,8 +226,8 @@ def test_the_packaged_walker_walks_40_s_with_its_aid(walk40):
     assert run.x[run.t > 20.0, 1].mean() > 0.88
     # the walker's numbers (40 s, strides after 5 s; README "Walking" has them against the targets)
     pins = {"speed_m_s": (1.103, 0.02), "stride_time_s": (1.106, 0.01), "stride_length_m": (1.22, 0.02),
-            "hip_rom_deg": (43.3, 1.0), "knee_peak_flexion_deg": (44.7, 1.5), "double_support_pct": (24.3, 1.5),
-            "swing_pct": (37.9, 1.5), "grf_first_peak_bw": (1.44, 0.05), "grf_second_peak_bw": (1.17, 0.05),
+            "hip_rom_deg": (43.3, 1.0), "knee_peak_flexion_deg": (44.7, 1.5), "double_support_pct": (21.0, 1.5),
+            "swing_pct": (39.5, 1.5), "grf_first_peak_bw": (1.43, 0.05), "grf_second_peak_bw": (1.17, 0.05),
             "corr_hip": (0.776, 0.03)}  # fmt: skip
     for k, (v, tol) in pins.items():
         assert m[k] == pytest.approx(v, abs=tol), k
@@ -300,11 +300,12 @@ def test_a_free_body_network_without_speeds_starts_at_rest_upright():
 
 
 @pytest.mark.slow
-def test_ros2f_on_the_walkers_own_trajectory_converges_and_the_gait_does_not_depend_on_the_step():
+def test_ros2f_on_the_walkers_own_trajectory_meets_the_bound_and_the_gait_does_not_depend_on_the_step():
     """Issue 14 item 1 on a walking trajectory of our own: the walking network from result21's first node, 0.3 s,
-    against a 0.05 ms reference. Measured: 2 ms 0.067, 1 ms (the default) 0.029, 0.5 ms 0.0028 rad: the bound of
-    0.01 rad is met from 0.5 ms, missed at the default step (README). The gait itself is the same at 1 and 0.5 ms:
-    40-s metrics within 2 % (speed), 1 % (stride time) and 1.5 deg (hip ROM) of each other."""
+    against a 0.05 ms reference. Measured: 2 ms 0.021, 1 ms (the default) 0.0079, 0.5 ms 0.0024 rad (with the
+    friction's slope in W instead of its secant, before: 0.067 / 0.029 / 0.0028; nms_gym.body.integrate). The gait
+    itself is the same at 1 and 0.5 ms: 40-s metrics within 2 % (speed), 1 % (stride time) and 1.5 deg (hip ROM)
+    of each other."""
 
     def joints(h: float) -> np.ndarray:
         cfg = dataclasses.replace(LoopConfig.packaged("walk"), substep=h)
@@ -312,9 +313,9 @@ def test_ros2f_on_the_walkers_own_trajectory_converges_and_the_gait_does_not_dep
 
     ref = joints(5e-5)
     err = {h: float(np.abs(joints(h) - ref).max()) for h in (0.002, 0.001, 0.0005)}
-    assert err[0.0005] < 0.005
-    assert err[0.001] < 0.035  # the measured miss, pinned: a regression shows here
-    assert err[0.002] > err[0.001] > err[0.0005]
+    assert err[0.001] <= 0.01, err  # the issue's bound at the default step
+    assert err[0.0005] < 0.004, err
+    assert err[0.002] > 2 * err[0.001] > 2 * 2 * err[0.0005], err  # ~second order (ratios 2.6 and 3.3 measured)
     text = (Path(__file__).resolve().parents[1] / "nms_gym" / "loop" / "walk.toml").read_text()
     fine = Path(__import__("tempfile").mkdtemp()) / "walk_half_ms.toml"
     fine.write_text(text.replace("\nsubstep = 0.001 ", "\nsubstep = 0.0005"))

@@ -14,22 +14,27 @@ step, no Newton iteration. The excitations are evaluated at both ends of the ste
 block of states that the body alone and the closed loop (:mod:`nms_gym.loop`) share; a block gives every state
 bit for bit what a single-state run gives.
 
-**Free body in ground contact ("ROS2-F").** With a free trunk and ground contact, ``J_W`` also holds the slope of
-the ground friction in the speed rows: ∂(dv/dt)/∂v = −M⁻¹ D_f with D_f = Σ_p d_p j_pᵀ j_p over the 10 contact points
-p, j_p the ground-x row of the point's Jacobian and d_p = max(0, μ F_y,p (1 − s_p²)/(2 v0)) the slope −∂F_x/∂ẋ at
-the point's slip s_p = tanh(ẋ_p/2v0) (:func:`nms_gym.body.physics.contact_friction_slope`). Under body weight at
-stick d_p ≈ 4·10⁴ N s/m: a damper with a time constant of tens of µs on the foot, which explicit speed rows get
-wrong. The speed rows of W k = r are then A k_v = M r_v with A = M(y_n) + γh D_f(y_n), symmetric positive definite,
-solved as k_v = r_v − A⁻¹(γh D_f r_v) (M itself is not needed): per step the slopes and D_f from the stage-1
-evaluation, one more 9 × 9 Cholesky (of A, frozen for the step) and, per stage, a matrix-vector product and a
-triangular-solve pair (:func:`nms_gym.body.kernels.ros2_stage_lanes`). Nothing else enters W: on branch
-``contact-integrator`` (``research/integrator/README.md``) the normal contact stiffness and damping, the joint
-limits, the joint damping and the kinematic block ∂q̇/∂v = I were each measured to make the held swing 2–13× less
-accurate (a mode moved into W is integrated with ROS2's local error constant 1.37 instead of an explicit mode's
-1/6), and the friction–normal cross terms to break the drop below (0.12 rad) and the heel strikes. A held trunk or a
-body without ground (:func:`nms_gym.body.kernels.friction_in_w`) keeps the CE-only W, bit for bit and at the same
-cost; ``method="ros2-ce"`` gives the CE-only W to a free body in contact too (the scheme before ROS2-F, for
-comparisons).
+**Free body in ground contact ("ROS2-F").** With a free trunk and ground contact, ``J_W`` also holds the ground friction
+in the speed rows, as a damper: −M⁻¹ D_f with D_f = Σ_p d_p j_pᵀ j_p over the 10 contact points p, j_p the ground-x row
+of the point's Jacobian and d_p = max(0, μ F_y,p tanh(z_p)/(2 v0 z_p)), z_p = ẋ_p/(2 v0), the friction's secant damping
+−F_x/ẋ (:func:`nms_gym.body.physics.contact_friction_damping`). Where a point sticks (|ẋ| ≪ v0) the secant is the slope
+−∂F_x/∂ẋ, and ∂(dv/dt)/∂v = −M⁻¹ D_f exactly; under body weight d_p ≈ 4·10⁴ N s/m, a damper with a time constant of tens
+of µs on the foot, which explicit speed rows get wrong. Where a point slides the slope vanishes but the secant does not
+(μ F_y/|ẋ|), so the friction stays implicit when the point decelerates back into stick within a step: with the slope
+(this module's scheme until the walker), the CPG walker's push-off toe slid on at |F_x| = μ F_y where the converged
+solution re-sticks, 0.029 rad of joint-angle error over 0.3 s at 1 ms; with the secant 0.0079 (the walker's row below).
+ROS2 stays second order with any W, so the choice costs no order; it costs 17 % on the open-loop replay (0.0027 → 0.0032
+rad at 1 ms) and nothing measurable on the other runs (A/B: the arithmetic mean of slope and secant gives 0.0029 and
+0.0086: no better overall). The speed rows of W k = r are then A k_v = M r_v with A = M(y_n) + γh D_f(y_n), symmetric
+positive definite, solved as k_v = r_v − A⁻¹(γh D_f r_v) (M itself is not needed): per step the dampings and D_f from
+the stage-1 evaluation, one more 9 × 9 Cholesky (of A, frozen for the step) and, per stage, a matrix-vector product and
+a triangular-solve pair (:func:`nms_gym.body.kernels.ros2_stage_lanes`). Nothing else enters W: on branch
+``contact-integrator`` (``research/integrator/README.md``) the normal contact stiffness and damping, the joint limits,
+the joint damping and the kinematic block ∂q̇/∂v = I were each measured to make the held swing 2–13× less accurate (a
+mode moved into W is integrated with ROS2's local error constant 1.37 instead of an explicit mode's 1/6), and the
+friction–normal cross terms to break the drop below (0.12 rad) and the heel strikes. A held trunk or a body without
+ground (:func:`nms_gym.body.kernels.friction_in_w`) keeps the CE-only W, bit for bit and at the same cost;
+``method="ros2-ce"`` gives the CE-only W to a free body in contact too (the scheme before ROS2-F, for comparisons).
 
 Accuracy, max joint-angle error (rad, over q[3:9] and the run's samples) against classical RK4 at 5 µs (which
 agrees with 2.5 µs to ≤ 6·10⁻¹² rad), on the free-body runs of ``tests/data/free_body_reference.npz``
@@ -39,23 +44,30 @@ agrees with 2.5 µs to ≤ 6·10⁻¹² rad), on the free-body runs of ``tests/d
 run (judged window)                                 W         0.25 ms  0.5 ms   **1 ms**    2 ms
 =================================================  ========  =======  =======  ==========  ======
 result21 replayed open loop, first 0.3 s            CE only   0.022    0.049    0.087       0.062
-\                                                   ROS2-F    0.00043  0.0010   **0.0027**  0.010
+\                                                   ROS2-F    0.00042  0.0012   **0.0032**  0.012
 result21 replay, first 0.6 s (falling after 0.3 s)  CE only   0.91     1.1      1.3         0.29
-\                                                   ROS2-F    0.0011   0.0042   0.013       0.064
+\                                                   ROS2-F    0.0013   0.0051   0.016       0.076
 standing, swaying ankle/knee muscles, 1 s           CE only   0.0092   0.041    0.077       0.10
-\                                                   ROS2-F    8e-5     0.0003   **0.0011**  0.0041
+\                                                   ROS2-F    0.00011  0.00037  **0.0012**  0.0042
 5 cm drop onto the feet, 0.5 s                      CE only   0.0064   0.010    0.023       0.057
 \                                                   ROS2-F    0.00013  0.0005   **0.0018**  0.0067
+the CPG walker (closed loop, walk.toml), 0.3 s      ROS2-F    0.00084  0.0024   **0.0079**  0.021
+\ (reference: the same loop at 0.02 ms)            slope W   —        0.0028   0.029       0.067
 =================================================  ========  =======  =======  ==========  ======
 
-ROS2-F is second order on these runs (the CE-only W: first). RK4 needs 0.2 ms for 0.01 rad on the replay. (The
-0.25 ms column is from the ``contact-integrator`` study; the others are reproduced by ``benchmarks/bench_body.py`` and
-the tests.) Cost, one state, one core of the 2-core development machine, 1 ms, the replay (feet in contact
-throughout), kernel alone: 3.6–3.8 µs per step with the CE-only W, 4.3–4.6 µs with ROS2-F (+21–25 % over repeated
-A/B runs; ``benchmarks/bench_body.py`` section 6; 220× real time); the held swing 2.6–2.7 µs per step (2.6 before
-ROS2-F; the difference is within this shared machine's noise). A free-trunk :class:`~nms_gym.loop.ClosedLoop`
-gets the same W (same stage): from result21's first node, 0.3 s at 1 ms stay within 0.0012 rad of a 50× finer
-loop (CE-only W: 0.026).
+"slope W": ROS2-F with the friction's slope instead of its secant (the scheme before the walker); its replay row
+was 0.00043 / 0.0010 / 0.0027 / 0.010. The walker stays within 0.010 rad of the 0.02-ms loop over 5 s at 1 ms
+(largest error per second 0.0079, 0.0049, 0.0050, 0.0101, 0.0085; 0.5 ms: ≤ 0.0041), with its phase drift; its
+reference agrees with 0.05 ms to 5·10⁻⁵ rad (``research/walk/accuracy.py``).
+
+ROS2-F is second order on these runs (the CE-only W: first). RK4 needs 0.2 ms for 0.01 rad on the replay. (The CE-only
+0.25 ms column is from the ``contact-integrator`` study; the ROS2-F rows were measured with the secant, the 0.5–2 ms
+replay columns are reproduced by ``benchmarks/bench_body.py`` and the tests.) Cost, one state, one core of the 2-core
+development machine, 1 ms, the replay (feet in contact throughout), kernel alone: 3.6–3.8 µs per step with the CE-only
+W, 4.3–4.6 µs with ROS2-F (+21–25 % over repeated A/B runs; with the secant 3.74 / 4.62 µs, +24 %;
+``benchmarks/bench_body.py`` section 6; 220× real time); the held swing 2.6–2.7 µs per step (2.6 before ROS2-F; the
+difference is within this shared machine's noise). A free-trunk :class:`~nms_gym.loop.ClosedLoop` gets the same W (same
+stage): from result21's first node, 0.3 s at 1 ms stay within 0.0019 rad of a 50× finer loop (CE-only W: 0.026).
 
 Option measured and not taken, "ROS2-FE" (branch ``contact-integrator``): each state retakes a step whose embedded
 error estimate h (k1 + k2)/2 over the trunk and joint angles exceeds 3·10⁻⁴ rad as two halves, down to h/8. It
@@ -84,7 +96,7 @@ from .model import Gait2de
 from .params import S_CE_W
 
 DEFAULT_DT = 1e-3  # s, ROS2 step (max joint-angle error: 0.0046 rad on the 3 s held hip swing, 2 ms gives 0.019;
-# free body, result21 replay over 0.3 s: 0.0027 rad, 2 ms gives 0.010; module docstring)
+# free body, result21 replay over 0.3 s: 0.0032 rad, 2 ms gives 0.012; the CPG walker 0.0079; module docstring)
 RK4_DT = 0.25e-3  # s, the RK4 step that keeps the swing within 0.01 rad
 # "ros2-ce": ROS2 with the CE-only W for a free body in contact too (the scheme before ROS2-F), for comparisons
 METHODS = {"ros2": K.METHOD_ROS2, "ros2-ce": K.METHOD_ROS2, "rk4": K.METHOD_RK4}

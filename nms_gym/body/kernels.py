@@ -12,7 +12,7 @@ one lane (scalar code); :func:`dyn_one`, :func:`dyn_batch`, :func:`simulate_body
 Output block layout (``NOUT`` rows): xdot [``O_XDOT`` : +50], grf [``O_GRF`` : +6], stick [``O_STICK`` : +20],
 muscle forces [``O_FORCE`` : +16] (N), joint moments [``O_MOM`` : +6] (N m). An evaluation with ``want_jd`` also
 writes the data from which the ROS2 stage (:func:`ros2_stage_lanes`) builds its W (layout ``JD_*``): every muscle's
-CE-velocity derivatives and, for a free body in ground contact, the mass matrix and the ground-friction slope
+CE-velocity derivatives and, for a free body in ground contact, the mass matrix and the ground-friction damping
 matrix D_f (:func:`w_solve_lanes`; the method and its measured accuracy: :mod:`nms_gym.body.integrate`).
 """
 
@@ -75,7 +75,7 @@ from .params import (
 from .physics import (
     activation_rate,
     ce_velocity,
-    contact_friction_slope,
+    contact_friction_damping,
     contact_point_force,
     force_length,
     hill_constants,
@@ -208,7 +208,7 @@ W_Z = W_A + NDOF * NDOF  # (n) accelerations
 _JROWS, _NJ = _jacobian_rows()
 W_J = W_Z + NDOF
 JROW = _JROWS + W_J  # the point Jacobians' rows
-W_DF = W_J + _NJ  # (10, in CONTACT_POINTS order) friction slopes -dFx/dxdot (N s/m), written for the W data only
+W_DF = W_J + _NJ  # (10, in CONTACT_POINTS order) friction dampings -Fx/xdot (N s/m), written for the W data only
 NWORK = W_DF + CONTACT_POINTS.shape[0]
 LANES = 64  # states per block in the batched kernels (a work block is then NWORK * 64 * 8 bytes)
 
@@ -219,7 +219,7 @@ NTRI = NDOF * (NDOF + 1) // 2  # 45
 JD_DLCE = 0  # (16) d(Lcedot_i)/dLce_i (1/s)
 JD_DLM = JD_DLCE + NMUS  # (16) d(Lcedot_i)/dLm_i (1/(m s))
 JD_M = JD_DLM + NMUS  # (45, packed) the mass matrix M (free body in contact only); the stage factorises A there
-JD_DF = JD_M + NTRI  # (45, packed) D_f = Σ_p d_p j_pᵀ j_p, the ground-friction slope matrix (free body in contact)
+JD_DF = JD_M + NTRI  # (45, packed) D_f = Σ_p d_p j_pᵀ j_p, the ground-friction damping matrix (free body in contact)
 NJD = JD_DF + NTRI
 TRI = np.array([[(max(r, c) * (max(r, c) + 1)) // 2 + min(r, c) for c in range(NDOF)] for r in range(NDOF)],
                dtype=np.int64)  # fmt: skip
@@ -233,7 +233,7 @@ _CALLED = {"cache": True, "error_model": "numpy"}
 
 @nb.njit(**_STAGE)
 def friction_in_w(P):
-    """Whether the integrator's W holds the ground-friction slope (:func:`w_solve_lanes`): a free trunk with ground
+    """Whether the integrator's W holds the ground friction (:func:`w_solve_lanes`): a free trunk with ground
     contact. A held trunk or a body without ground keeps the CE-only W, bit for bit (and so does a free body whose
     packed parameters set ``S_CE_W``: the W before ROS2-F, for comparisons)."""
     return P[S_FIXED] == 0.0 and P[S_CONTACT] != 0.0 and P[S_CE_W] == 0.0
@@ -552,8 +552,8 @@ def _mass_matrix_lanes(P, WS, nl):
 @nb.njit(**_CALLED)
 def _friction_w_data_lanes(P, JD, WS, nl):
     """The free body's W data (JD layout above): M (the assembled mass matrix, before its factorisation) into
-    JD[JD_M], and the ground-friction slope matrix D_f = Σ_p d_p j_pᵀ j_p into JD[JD_DF], over the 10 contact
-    points p (d_p their friction slopes, :func:`~nms_gym.body.physics.contact_friction_slope`, into WS[W_DF + p];
+    JD[JD_M], and the ground-friction damping matrix D_f = Σ_p d_p j_pᵀ j_p into JD[JD_DF], over the 10 contact
+    points p (d_p their friction dampings, :func:`~nms_gym.body.physics.contact_friction_damping`, into WS[W_DF + p];
     j_p the ground-x row of their Jacobian). Called after the mass matrix, before its factorisation."""
     ck = P[S_CK]
     cc_ = P[S_CC]
@@ -566,7 +566,7 @@ def _friction_w_data_lanes(P, JD, WS, nl):
         rv = W_VEL + 2 * p
         for b0 in range(nl):
             b = lane(b0)
-            WS[W_DF + ci, b] = contact_friction_slope(WS[rp + 1, b], WS[rv, b], WS[rv + 1, b], ck, cc_, clin, mu, v0)
+            WS[W_DF + ci, b] = contact_friction_damping(WS[rp + 1, b], WS[rv, b], WS[rv + 1, b], ck, cc_, clin, mu, v0)
     for r in range(NDOF):
         for c in range(r + 1):
             t = TRI[r, c]
@@ -837,8 +837,9 @@ def w_solve_lanes(R, Kk, JD, P, h, nl, ny):
     J_W is zero except in the 16 CE-length rows, where it holds each muscle's own scalar derivatives (JD, from the
     model evaluation): d(Lcedot)/dLce (its stabilising, negative part) and d(Lcedot)/dLm times dLm/dq (the
     path-length coupling that makes the fast CE mode follow the moving joints), and, for a free body in ground
-    contact (:func:`friction_in_w`), in the speed rows: ∂(dv/dt)/∂v = −M⁻¹ D_f, the ground-friction slope. The other
-    rows stay explicit (k = r). W is block-triangular, so the solve is a division per muscle (and, in the speed rows,
+    contact (:func:`friction_in_w`), in the speed rows: −M⁻¹ D_f, the ground friction as a damper (D_f from the
+    contact points' secant dampings; ∂(dv/dt)/∂v where they stick; :mod:`nms_gym.body.integrate`). The other rows
+    stay explicit (k = r). W is block-triangular, so the solve is a division per muscle (and, in the speed rows,
     :func:`_friction_rows_lanes`). Any W keeps ROS2 second-order.
     """
     for i in range(_LCE0):

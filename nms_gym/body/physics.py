@@ -159,12 +159,18 @@ def contact_point_force(y: float, vx: float, vy: float, k: float, c: float, line
 
 
 @nb.njit(**_INLINE)
-def contact_friction_slope(y: float, vx: float, vy: float, k: float, c: float, linear: float, mu: float,
-                           v0: float) -> float:  # fmt: skip
-    """The slope of :func:`contact_point_force`'s friction at fixed F_y, d = −∂F_x/∂ẋ = μ F_y (1 − s²)/(2 v0)
-    (N s/m), s = 2/(1 + e^(−ẋ/v0)) − 1, clipped at 0 (below 0 only where F_y < 0: the point in the air, or leaving
-    the ground fast). The integrator's W for a free body in contact uses it (:mod:`nms_gym.body.integrate`)."""
+def contact_friction_damping(y: float, vx: float, vy: float, k: float, c: float, linear: float, mu: float,
+                             v0: float) -> float:  # fmt: skip
+    """The damping that :func:`contact_point_force`'s friction exerts at fixed F_y, as the secant
+    d = −F_x/ẋ = μ F_y tanh(z)/(2 v0 z), z = ẋ/(2 v0) (N s/m; μ F_y/(2 v0) at ẋ = 0, where it equals the slope
+    −∂F_x/∂ẋ), clipped at 0 (below 0 only where F_y < 0: the point in the air, or leaving the ground fast). The
+    integrator's W for a free body in contact uses it (:mod:`nms_gym.body.integrate`): unlike the slope, which
+    vanishes while the point slides (|ẋ| ≫ v0), the secant keeps the friction implicit as a foot slides back into
+    stick, where the slope rises from 0 to μ F_y/(2 v0) within one step (the walker's push-off toe; the slope there
+    made it slide on at μ F_y instead of sticking, and 0.029 rad of joint-angle error at 1 ms; the secant: 0.008)."""
     d = 0.5 * (abs(y) - y)
     fy = (k * d * d * d - linear * y) * (1.0 - c * vy)
-    s = 2.0 / (1.0 + vexp(-vx / v0)) - 1.0
-    return max(mu * fy * (1.0 - s * s) * (0.5 / v0), 0.0)
+    z = 0.5 * vx / v0
+    s = 2.0 / (1.0 + vexp(-vx / v0)) - 1.0  # tanh(z), as contact_point_force evaluates it
+    r = 1.0 - z * z / 3.0 if abs(z) < 1e-3 else s / z  # tanh(z)/z (its series where the quotient loses digits)
+    return max(mu * fy * r * (0.5 / v0), 0.0)
