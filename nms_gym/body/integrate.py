@@ -72,7 +72,9 @@ stage): from result21's first node, 0.3 s at 1 ms stay within 0.0019 rad of a 50
 Option measured and not taken, "ROS2-FE" (branch ``contact-integrator``): each state retakes a step whose embedded
 error estimate h (k1 + k2)/2 over the trunk and joint angles exceeds 3·10⁻⁴ rad as two halves, down to h/8. It
 changes nothing on the walking-type runs above at 1 ms (1.03 substeps per step on the replay) and keeps landings at
-2.5–7 m/s finite at 1 ms, where ROS2-F diverges from 2.5 m/s; it costs +33 % per step for one state and +140–210 %
+2.5–7 m/s finite at 1 ms, where ROS2-F with the friction slope diverged from 2.5 m/s (with the secant, 51 of the 60
+landings of ``research/integrator/landings.py`` stay finite at 1 ms, all failures at ≥ 3.5 m/s downward; the slope:
+35, the CE-only W: 25); it costs +33 % per step for one state and +140–210 %
 in a block of mixed states (each lane its own substep tree, gathered and scattered). Not taken: the target runs
 meet 0.01 rad without it, hard landings are not yet a use case, and it would put per-state control flow into the
 stage the closed loop shares.
