@@ -267,12 +267,20 @@ MIN_WALK_SPEED_M_S = 0.5
 
 def walks(run: WalkRun, metrics: dict[str, float] | None = None) -> bool:
     """Whether a run walked: no fall, and after ``settle_s`` a detected gait — at least one stride per 2 s (both feet
-    counted) and a speed of at least :data:`MIN_WALK_SPEED_M_S`. (Without the gait condition a body hanging in the
-    harness with its legs paddling would count.)"""
+    counted) and a speed of at least :data:`MIN_WALK_SPEED_M_S` — carried by the legs: the hip's mean height after
+    ``settle_s`` at least the harness's rest height (the aid's ``height_ref``, 0.88 m in ``walk.toml``, whatever
+    the aid level; below it the harness carries part of the weight on average). (Without these conditions a body
+    hanging in the harness with its legs paddling, or stepping in a crouch on the harness, would count.)"""
     m = walk_metrics(run) if metrics is None else metrics
     need = max(1.0, (run.experiment.duration_s - run.experiment.settle_s) / 2.0)
     speed = m["speed_m_s"]
-    return (not run.fell) and m["n_strides"] >= need and math.isfinite(speed) and speed >= MIN_WALK_SPEED_M_S
+    if run.fell or not (m["n_strides"] >= need and math.isfinite(speed) and speed >= MIN_WALK_SPEED_M_S):
+        return False
+    aid = run.loop.body.aid
+    if aid is None:
+        return True
+    late = run.t >= min(run.experiment.settle_s, run.t[-1])
+    return float(run.x[late, 1].mean()) >= aid.height_ref
 
 
 def lowest_aid(exp: WalkExperiment, levels: tuple[float, ...] = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.2, 0.0),

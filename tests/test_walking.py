@@ -80,7 +80,7 @@ def test_mutual_inhibition_of_the_hip_flexors_puts_two_cpgs_in_anti_phase():
 
 def test_the_walker_needs_its_left_right_inhibition():
     """In walk.toml the start pulses set the initial anti-phase; the hip flexors' mutual inhibition keeps it: with
-    its weight set to 0 the walker fails within 30 s (measured: a Soleus shortens to nothing at 22.9 s)."""
+    its weight set to 0 the walker fails within 30 s (measured: a Soleus shortens to nothing at 23.5 s)."""
     text = (Path(__file__).resolve().parents[1] / "nms_gym" / "loop" / "walk.toml").read_text()
     assert text.count("weight = -2.343") == 2
     path = Path(__import__("tempfile").mkdtemp()) / "walk_no_lr.toml"
@@ -330,7 +330,7 @@ def test_ros2f_on_the_walkers_own_trajectory_meets_the_bound_and_the_gait_does_n
 def test_a_run_without_a_gait_is_not_walking_and_the_lowest_aid_is_searched_downwards():
     """alpha_MLR = 0 deletes the rhythm at pattern formation: the aided body does not fall (the pitch stabiliser and
     the harness hold it) but it does not walk either, and ``walks`` says so. The lowest aid that walks 20 s, of 1.0
-    and 0.8, is 1.0 (at 0.8 the walker fails after 8.6 s: measured, README)."""
+    and 0.8, is 1.0 (at 0.8 the walker fails after 8.2 s: measured, README)."""
     from nms_gym.walking import lowest_aid, walks
 
     still = simulate_walk(WalkExperiment(duration_s=20.0, alpha_mlr=0.0))
@@ -338,3 +338,16 @@ def test_a_run_without_a_gait_is_not_walking_and_the_lowest_aid_is_searched_down
     assert not still.fell
     assert not walks(still, m)
     assert lowest_aid(WalkExperiment(), levels=(1.0, 0.8), duration_s=20.0) == 1.0
+
+
+def test_stepping_on_the_harness_is_not_walking():
+    """The same strides with the hip 10 cm lower (below the harness's 0.88 m rest height on average: the harness
+    carries part of the weight) are not walking; the packaged walker's own run is (hip 0.95 m)."""
+    from nms_gym.walking import walks
+
+    run = simulate_walk(WalkExperiment(duration_s=20.0))
+    m = walk_metrics(run)
+    assert walks(run, m) and run.x[run.t >= 5.0, 1].mean() > 0.93
+    low = run.x.copy()
+    low[:, 1] -= 0.1
+    assert not walks(dataclasses.replace(run, x=low), m)
