@@ -269,7 +269,8 @@ def walks(run: WalkRun, metrics: dict[str, float] | None = None) -> bool:
     """Whether a run walked: no fall, and after ``settle_s`` a detected gait — at least one stride per 2 s (both feet
     counted) and a speed of at least :data:`MIN_WALK_SPEED_M_S` — carried by the legs: the hip's mean height after
     ``settle_s`` at least the harness's rest height (the aid's ``height_ref``, 0.88 m in ``walk.toml``, whatever
-    the aid level; below it the harness carries part of the weight on average). (Without these conditions a body
+    the aid level; below it the harness carries part of the weight on average), where there is a harness (aid level
+    and harness stiffness non-zero). (Without these conditions a body
     hanging in the harness with its legs paddling, or stepping in a crouch on the harness, would count.)"""
     m = walk_metrics(run) if metrics is None else metrics
     need = max(1.0, (run.experiment.duration_s - run.experiment.settle_s) / 2.0)
@@ -277,7 +278,7 @@ def walks(run: WalkRun, metrics: dict[str, float] | None = None) -> bool:
     if run.fell or not (m["n_strides"] >= need and math.isfinite(speed) and speed >= MIN_WALK_SPEED_M_S):
         return False
     aid = run.loop.body.aid
-    if aid is None:
+    if aid is None or aid.aid == 0.0 or aid.height_stiffness == 0.0:  # no harness that could carry the body
         return True
     late = run.t >= min(run.experiment.settle_s, run.t[-1])
     return float(run.x[late, 1].mean()) >= aid.height_ref
@@ -470,9 +471,9 @@ def largest_push(exp: WalkExperiment, direction: float,
                  duration_s: float = 0.1, after_s: float = 10.0) -> tuple[float, float]:  # fmt: skip
     """The largest of ``forces`` (N, tried upwards; ``direction`` +1 forward, −1 backward), applied for
     ``duration_s`` at the first right mid-stance after ``exp.settle_s``, after which it still walks (:func:`walks`,
-    judged on the strides from 1 s after the push to ``after_s`` after it: no fall, a gait, >= 0.5 m/s); returns
-    (that force or 0, the push time s). The push is an impulse (module docstring); the walker's aid, guidance
-    included, acts throughout."""
+    judged on the strides from 1 s after the push to ``after_s`` after it: no fall, a gait, >= 0.5 m/s, the legs
+    carrying the body); returns (that force or 0, the push time s). The push is an impulse (module docstring); the
+    walker's aid, guidance included, acts throughout."""
     base = simulate_walk(dataclasses.replace(exp, duration_s=exp.settle_s + 3.0))
     _, ev = _events_after(base)
     hs, to = ev.right.heel_strikes, ev.right.toe_offs

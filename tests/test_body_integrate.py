@@ -4,6 +4,8 @@ reporting, arguments."""
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
 import pytest
@@ -160,7 +162,7 @@ def test_friction_in_w_only_for_a_free_body_with_ground():
     assert not kernels.friction_in_w(ce)
 
 
-@pytest.mark.parametrize("slip", [-4.0, -0.5, -1e-4, 0.0, 2e-3, 0.3, 1.0, 3.0])
+@pytest.mark.parametrize("slip", [-4.0, -0.5, -1.9e-3, -1e-4, 0.0, 1.9e-3, 2e-3, 0.3, 1.0, 3.0])
 def test_friction_damping_is_the_secant_of_the_friction_force(slip):
     """d = −F_x/ẋ at slip speeds ẋ = slip·v0 (the damping ROS2-F puts in W): the secant of the friction force,
     equal to its slope −∂F_x/∂ẋ = μ F_y/(2 v0) at ẋ = 0 (also on the series branch near 0), above the slope
@@ -172,8 +174,10 @@ def test_friction_damping_is_the_secant_of_the_friction_force(slip):
     d = contact_friction_damping(y, vx, vy, *args)
     slope = -(contact_point_force(y, vx + dv, vy, *args)[0] - contact_point_force(y, vx - dv, vy, *args)[0]) / (2 * dv)
     assert fy > 0.0 and d > 0.0
+    z = vx / (2 * c.v0)
+    ratio = 1.0 if z == 0.0 else math.tanh(z) / z  # the secant's shape, tanh(z)/z (its series branch: |z| < 1e-3)
+    assert d == pytest.approx(c.friction * fy / (2 * c.v0) * ratio, rel=1e-12)
     if slip == 0.0:
-        assert d == pytest.approx(c.friction * fy / (2 * c.v0), rel=1e-12)
         assert d == pytest.approx(slope, rel=1e-6)
     else:
         assert d == pytest.approx(-fx / vx, rel=1e-9)

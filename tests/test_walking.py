@@ -302,8 +302,9 @@ def test_a_free_body_network_without_speeds_starts_at_rest_upright():
 @pytest.mark.slow
 def test_ros2f_on_the_walkers_own_trajectory_meets_the_bound_and_the_gait_does_not_depend_on_the_step():
     """Issue 14 item 1 on a walking trajectory of our own: the walking network from result21's first node, 0.3 s,
-    against a 0.05 ms reference. Measured: 2 ms 0.021, 1 ms (the default) 0.0079, 0.5 ms 0.0024 rad (with the
-    friction's slope in W instead of its secant, before: 0.067 / 0.029 / 0.0028; nms_gym.body.integrate). The gait
+    against a 0.05 ms reference. Measured: 2 ms 0.021, 1 ms (the default) 0.0079, 0.5 ms 0.0024 rad (the same against
+    0.02 ms; with the friction's slope in W instead of its secant, before: 0.067 / 0.029 / 0.0028;
+    nms_gym.body.integrate). The gait
     itself is the same at 1 and 0.5 ms: 40-s metrics within 2 % (speed), 1 % (stride time) and 1.5 deg (hip ROM)
     of each other."""
 

@@ -17,15 +17,18 @@ bit for bit what a single-state run gives.
 **Free body in ground contact ("ROS2-F").** With a free trunk and ground contact, ``J_W`` also holds the ground friction
 in the speed rows, as a damper: −M⁻¹ D_f with D_f = Σ_p d_p j_pᵀ j_p over the 10 contact points p, j_p the ground-x row
 of the point's Jacobian and d_p = max(0, μ F_y,p tanh(z_p)/(2 v0 z_p)), z_p = ẋ_p/(2 v0), the friction's secant damping
-−F_x/ẋ (:func:`nms_gym.body.physics.contact_friction_damping`). Where a point sticks (|ẋ| ≪ v0) the secant is the slope
-−∂F_x/∂ẋ, and ∂(dv/dt)/∂v = −M⁻¹ D_f exactly; under body weight d_p ≈ 4·10⁴ N s/m, a damper with a time constant of tens
-of µs on the foot, which explicit speed rows get wrong. Where a point slides the slope vanishes but the secant does not
-(μ F_y/|ẋ|), so the friction stays implicit when the point decelerates back into stick within a step: with the slope
-(this module's scheme until the walker), the CPG walker's push-off toe slid on at |F_x| = μ F_y where the converged
-solution re-sticks, 0.029 rad of joint-angle error over 0.3 s at 1 ms; with the secant 0.0079 (the walker's row below).
-ROS2 stays second order with any W, so the choice costs no order; it costs 17 % on the open-loop replay (0.0027 → 0.0032
-rad at 1 ms) and nothing measurable on the other runs (A/B: the arithmetic mean of slope and secant gives 0.0029 and
-0.0086: no better overall). The speed rows of W k = r are then A k_v = M r_v with A = M(y_n) + γh D_f(y_n), symmetric
+−F_x/ẋ (:func:`nms_gym.body.physics.contact_friction_damping`). Where a point sticks (|ẋ| ≪ v0) the secant equals the
+slope −∂F_x/∂ẋ to O(z²) (both μ F_y/(2 v0) at ẋ = 0), so that there W holds the Jacobian ∂(dv/dt)/∂v = −M⁻¹ D_f; under
+body weight d_p ≈ 4·10⁴ N s/m, a damper with a time constant of tens of µs on the foot, which explicit speed rows get
+wrong. Where a point slides the slope vanishes but the secant does not (μ F_y/|ẋ|), so the friction stays implicit when
+the point decelerates back into stick within a step: with the slope (this module's scheme until the walker), the CPG
+walker's push-off toe slid on at |F_x| = μ F_y where the converged solution re-sticks, 0.029 rad of joint-angle error
+over 0.3 s at 1 ms; with the secant 0.0079 (the walker's row below). ROS2 stays second order with any W, so the choice
+costs no order; it costs some accuracy on runs that do not re-stick (1 ms: the open-loop replay 0.0027 → 0.0032 rad over
+0.3 s and 0.013 → 0.016 over 0.6 s, standing 0.0011 → 0.0012, the free-trunk hip-swing loop of ``tests/test_loop.py``
+0.0012 → 0.0019; the drop unchanged), and it keeps more hard landings finite (``research/integrator/landings.py``: 51 of
+60 at 1 ms, the slope 35). The arithmetic mean of slope and secant (A/B) gave 0.0029 on the replay and 0.0086 on the
+walker: no better overall. The speed rows of W k = r are then A k_v = M r_v with A = M(y_n) + γh D_f(y_n), symmetric
 positive definite, solved as k_v = r_v − A⁻¹(γh D_f r_v) (M itself is not needed): per step the dampings and D_f from
 the stage-1 evaluation, one more 9 × 9 Cholesky (of A, frozen for the step) and, per stage, a matrix-vector product and
 a triangular-solve pair (:func:`nms_gym.body.kernels.ros2_stage_lanes`). Nothing else enters W: on branch
@@ -40,31 +43,33 @@ Accuracy, max joint-angle error (rad, over q[3:9] and the run's samples) against
 agrees with 2.5 µs to ≤ 6·10⁻¹² rad), on the free-body runs of ``tests/data/free_body_reference.npz``
 (``tests/data/make_replay_reference.py``):
 
-=================================================  ========  =======  =======  ==========  ======
-run (judged window)                                 W         0.25 ms  0.5 ms   **1 ms**    2 ms
-=================================================  ========  =======  =======  ==========  ======
-result21 replayed open loop, first 0.3 s            CE only   0.022    0.049    0.087       0.062
-\                                                   ROS2-F    0.00042  0.0012   **0.0032**  0.012
-result21 replay, first 0.6 s (falling after 0.3 s)  CE only   0.91     1.1      1.3         0.29
-\                                                   ROS2-F    0.0013   0.0051   0.016       0.076
-standing, swaying ankle/knee muscles, 1 s           CE only   0.0092   0.041    0.077       0.10
-\                                                   ROS2-F    0.00011  0.00037  **0.0012**  0.0042
-5 cm drop onto the feet, 0.5 s                      CE only   0.0064   0.010    0.023       0.057
-\                                                   ROS2-F    0.00013  0.0005   **0.0018**  0.0067
-the CPG walker (closed loop, walk.toml), 0.3 s      ROS2-F    0.00084  0.0024   **0.0079**  0.021
-\ (reference: the same loop at 0.02 ms)            slope W   —        0.0028   0.029       0.067
-=================================================  ========  =======  =======  ==========  ======
+================================================  =======  =======  =======  ==========  ======
+run (judged window)                               W        0.25 ms  0.5 ms   **1 ms**    2 ms
+================================================  =======  =======  =======  ==========  ======
+result21 replayed open loop, first 0.3 s          CE only  0.022    0.049    0.087       0.062
+\                                                 ROS2-F   0.00042  0.0012   **0.0032**  0.012
+result21 replay, first 0.6 s (falls after 0.3 s)  CE only  0.91     1.1      1.3         0.29
+\                                                 ROS2-F   0.0013   0.0051   0.016       0.076
+standing, swaying ankle/knee muscles, 1 s         CE only  0.0092   0.041    0.077       0.10
+\                                                 ROS2-F   0.00011  0.00037  **0.0012**  0.0042
+5 cm drop onto the feet, 0.5 s                    CE only  0.0064   0.010    0.023       0.057
+\                                                 ROS2-F   0.00013  0.0005   **0.0018**  0.0067
+the CPG walker (closed loop, walk.toml), 0.3 s    ROS2-F   0.00084  0.0024   **0.0079**  0.021
+\                                                 slope W  —        0.0028   0.029       0.067
+================================================  =======  =======  =======  ==========  ======
 
-"slope W": ROS2-F with the friction's slope instead of its secant (the scheme before the walker); its replay row
-was 0.00043 / 0.0010 / 0.0027 / 0.010. The walker stays within 0.010 rad of the 0.02-ms loop over 5 s at 1 ms
-(largest error per second 0.0079, 0.0049, 0.0050, 0.0101, 0.0085; 0.5 ms: ≤ 0.0041), with its phase drift; its
-reference agrees with 0.05 ms to 5·10⁻⁵ rad (``research/walk/accuracy.py``).
+The walker's rows: the walking network from result21's first node against the same loop at 0.02 ms (which agrees with
+0.04 ms to 3·10⁻⁵ rad over 0.3 s, 5·10⁻⁵ over 5 s); "slope W": ROS2-F with the friction's slope instead of its secant
+(the scheme before the walker), whose replay rows were 0.00043 / 0.0010 / 0.0027 / 0.010 over 0.3 s and 0.0011 / 0.0042
+/ 0.013 / 0.064 over 0.6 s, standing 8e-5 / 0.0003 / 0.0011 / 0.0041. Over 5 s at 1 ms the walker's largest deviation
+per second is 0.0079, 0.0049, 0.0050, 0.0101, 0.0085 rad (0.5 ms: ≤ 0.0041), with its phase drift
+(``research/walk/accuracy.py``).
 
 ROS2-F is second order on these runs (the CE-only W: first). RK4 needs 0.2 ms for 0.01 rad on the replay. (The CE-only
 0.25 ms column is from the ``contact-integrator`` study; the ROS2-F rows were measured with the secant, the 0.5–2 ms
 replay columns are reproduced by ``benchmarks/bench_body.py`` and the tests.) Cost, one state, one core of the 2-core
 development machine, 1 ms, the replay (feet in contact throughout), kernel alone: 3.6–3.8 µs per step with the CE-only
-W, 4.3–4.6 µs with ROS2-F (+21–25 % over repeated A/B runs; with the secant 3.74 / 4.62 µs, +24 %;
+W, 4.3–4.6 µs with ROS2-F (+21–25 % over repeated A/B runs; with the secant: CE-only 3.74, ROS2-F 4.62 µs, +24 %;
 ``benchmarks/bench_body.py`` section 6; 220× real time); the held swing 2.6–2.7 µs per step (2.6 before ROS2-F; the
 difference is within this shared machine's noise). A free-trunk :class:`~nms_gym.loop.ClosedLoop` gets the same W (same
 stage): from result21's first node, 0.3 s at 1 ms stay within 0.0019 rad of a 50× finer loop (CE-only W: 0.026).

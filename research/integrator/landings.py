@@ -1,11 +1,12 @@
 """Hard landings at the default 1 ms step: how many of 60 stay finite (the secant-friction W against the CE-only W).
 
-The free body starts 15 cm above one of result21's postures (nodes 0, 100, 200, 300), at a forward speed of 0.5, 1
-or 1.5 m/s and a downward speed of 1.5 .. 5.5 m/s, every muscle at excitation and activation 0.1, and falls onto its
-feet for 0.4 s. A run counts as finite if ``simulate`` neither diverges nor leaves the model's domain. Measured
-2026-12-15 (README "The body", nms_gym/body/integrate.py): ROS2-F with the friction's secant damping 51/60 (failures
-at 3.5 / 4.5 / 5.5 m/s: 3 / 3 / 3), with its slope (the scheme before) 35/60 (1 / 3 / 9 / 12 from 2.5 m/s), the
-CE-only W 25/60 (2 / 3 / 8 / 10 / 12 from 1.5 m/s). Run: ``.venv/bin/python research/integrator/landings.py``.
+The free body starts 15 cm above one of result21's postures (nodes 0, 100, 200, 300), at a forward speed of 0.5, 1 or
+1.5 m/s and a downward speed of 1.5 .. 5.5 m/s, every muscle at excitation and activation 0.1, and falls onto its feet
+for 0.4 s. A run counts as finite if ``simulate`` neither diverges nor leaves the model's domain. Measured 2026-12-15
+(README "Walking", the "Accurate contact integration" item; nms_gym/body/integrate.py): ROS2-F with the friction's
+secant damping 51/60 (failures at 3.5 / 4.5 / 5.5 m/s: 3 / 3 / 3), the CE-only W 25/60 (2 / 3 / 8 / 10 / 12 from 1.5
+m/s); ROS2-F with the friction's slope (the scheme before, commit f2ce97f: check out its nms_gym/body/physics.py to
+reproduce) 35/60 (1 / 3 / 9 / 12 from 2.5 m/s). Run: ``.venv/bin/python research/integrator/landings.py``.
 """
 
 from __future__ import annotations

@@ -166,7 +166,9 @@ def cost(x: np.ndarray, duration: float, tmp: Path) -> tuple[float, dict]:
     c = 0.0
     if run.fell:
         c += 200.0 + 20.0 * (duration - run.walked_s)
-    elif not walks(run, m):  # no fall, but no gait either (e.g. hanging in the harness, shuffling)
+    elif not walks(run, m):  # no fall, but no gait either (e.g. hanging in the harness, shuffling; since fda8771
+        # also a mean hip below the harness's rest height, which the sag term below penalises too: a search run
+        # before that commit, such as walk_tuned.json's, does not reproduce exactly)
         c += 100.0
     # sagging onto the harness (slack above 0.88 m) is not walking: the hip over the last half
     late = run.t >= 0.5 * run.t[-1]
