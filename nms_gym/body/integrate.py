@@ -17,27 +17,28 @@ bit for bit what a single-state run gives.
 **Free body in ground contact ("ROS2-F").** With a free trunk and ground contact, ``J_W`` also holds the ground friction
 in the speed rows, as a damper: −M⁻¹ D_f with D_f = Σ_p d_p j_pᵀ j_p over the 10 contact points p, j_p the ground-x row
 of the point's Jacobian and d_p = max(0, μ F_y,p tanh(z_p)/(2 v0 z_p)), z_p = ẋ_p/(2 v0), the friction's secant damping
-−F_x/ẋ (:func:`nms_gym.body.physics.contact_friction_damping`). Where a point sticks (|ẋ| ≪ v0) the secant equals the
-slope −∂F_x/∂ẋ to O(z²) (both μ F_y/(2 v0) at ẋ = 0), so that there W holds the Jacobian ∂(dv/dt)/∂v = −M⁻¹ D_f; under
-body weight d_p ≈ 4·10⁴ N s/m, a damper with a time constant of tens of µs on the foot, which explicit speed rows get
-wrong. Where a point slides the slope vanishes but the secant does not (μ F_y/|ẋ|), so the friction stays implicit when
-the point decelerates back into stick within a step: with the slope (this module's scheme until the walker), the CPG
-walker's push-off toe slid on at |F_x| = μ F_y where the converged solution re-sticks, 0.029 rad of joint-angle error
-over 0.3 s at 1 ms; with the secant 0.0079 (the walker's row below). ROS2 stays second order with any W, so the choice
-costs no order; it costs some accuracy on runs that do not re-stick (1 ms: the open-loop replay 0.0027 → 0.0032 rad over
-0.3 s and 0.013 → 0.016 over 0.6 s, standing 0.0011 → 0.0012, the free-trunk hip-swing loop of ``tests/test_loop.py``
-0.0012 → 0.0019; the drop unchanged), and it keeps more hard landings finite (``research/integrator/landings.py``: 51 of
-60 at 1 ms, the slope 35). The arithmetic mean of slope and secant (A/B) gave 0.0029 on the replay and 0.0086 on the
-walker: no better overall. The speed rows of W k = r are then A k_v = M r_v with A = M(y_n) + γh D_f(y_n), symmetric
-positive definite, solved as k_v = r_v − A⁻¹(γh D_f r_v) (M itself is not needed): per step the dampings and D_f from
-the stage-1 evaluation, one more 9 × 9 Cholesky (of A, frozen for the step) and, per stage, a matrix-vector product and
-a triangular-solve pair (:func:`nms_gym.body.kernels.ros2_stage_lanes`). Nothing else enters W: on branch
-``contact-integrator`` (``research/integrator/README.md``) the normal contact stiffness and damping, the joint limits,
-the joint damping and the kinematic block ∂q̇/∂v = I were each measured to make the held swing 2–13× less accurate (a
-mode moved into W is integrated with ROS2's local error constant 1.37 instead of an explicit mode's 1/6), and the
-friction–normal cross terms to break the drop below (0.12 rad) and the heel strikes. A held trunk or a body without
-ground (:func:`nms_gym.body.kernels.friction_in_w`) keeps the CE-only W, bit for bit and at the same cost;
-``method="ros2-ce"`` gives the CE-only W to a free body in contact too (the scheme before ROS2-F, for comparisons).
+−F_x/ẋ (:func:`nms_gym.body.physics.contact_friction_damping`). Where a point sticks (slip speed ≪ v0) the secant equals
+the slope −∂F_x/∂ẋ to O(z²) (both μ F_y/(2 v0) at ẋ = 0), so that there W holds the Jacobian ∂(dv/dt)/∂v = −M⁻¹ D_f;
+under body weight d_p ≈ 4·10⁴ N s/m, a damper with a time constant of tens of µs on the foot, which explicit speed rows
+get wrong. Where a point slides the slope vanishes but the secant does not (μ F_y over the slip speed), so the friction
+stays implicit when the point decelerates back into stick within a step: with the slope (this module's scheme until the
+walker), the CPG walker's push-off toe slid on at the friction limit μ F_y where the converged solution re-sticks, 0.029
+rad of joint-angle error over 0.3 s at 1 ms; with the secant 0.0079 (the walker's row below). ROS2 stays second order
+with any W, so the choice costs no order; it costs some accuracy on runs that do not re-stick (1 ms: the open-loop
+replay 0.0027 → 0.0032 rad over 0.3 s and 0.013 → 0.016 over 0.6 s, standing 0.0011 → 0.0012, the free-trunk hip-swing
+loop of ``tests/test_loop.py`` 0.0012 → 0.0019; the drop unchanged), and it keeps more hard landings finite
+(``research/integrator/landings.py``: 51 of 60 at 1 ms, the slope 35). The arithmetic mean of slope and secant (A/B)
+gave 0.0029 on the replay and 0.0086 on the walker: no better overall. The speed rows of W k = r are then A k_v = M r_v
+with A = M(y_n) + γh D_f(y_n), symmetric positive definite, solved as k_v = r_v − A⁻¹(γh D_f r_v) (M itself is not
+needed): per step the dampings and D_f from the stage-1 evaluation, one more 9 × 9 Cholesky (of A, frozen for the step)
+and, per stage, a matrix-vector product and a triangular-solve pair (:func:`nms_gym.body.kernels.ros2_stage_lanes`).
+Nothing else enters W: on branch ``contact-integrator`` (``research/integrator/README.md``) the normal contact stiffness
+and damping, the joint limits, the joint damping and the kinematic block ∂q̇/∂v = I were each measured to make the held
+swing 2–13× less accurate (a mode moved into W is integrated with ROS2's local error constant 1.37 instead of an
+explicit mode's 1/6), and the friction–normal cross terms to break the drop below (0.12 rad) and the heel strikes. A
+held trunk or a body without ground (:func:`nms_gym.body.kernels.friction_in_w`) keeps the CE-only W, bit for bit and at
+the same cost; ``method="ros2-ce"`` gives the CE-only W to a free body in contact too (the scheme before ROS2-F, for
+comparisons).
 
 Accuracy, max joint-angle error (rad, over q[3:9] and the run's samples) against classical RK4 at 5 µs (which
 agrees with 2.5 µs to ≤ 6·10⁻¹² rad), on the free-body runs of ``tests/data/free_body_reference.npz``

@@ -165,7 +165,7 @@ def contact_friction_damping(y: float, vx: float, vy: float, k: float, c: float,
     d = −F_x/ẋ = μ F_y tanh(z)/(2 v0 z), z = ẋ/(2 v0) (N s/m; μ F_y/(2 v0) at ẋ = 0, where it equals the slope
     −∂F_x/∂ẋ), clipped at 0 (below 0 only where F_y < 0: the point in the air, or leaving the ground fast). The
     integrator's W for a free body in contact uses it (:mod:`nms_gym.body.integrate`): unlike the slope, which
-    vanishes while the point slides (|ẋ| ≫ v0), the secant keeps the friction implicit as a foot slides back into
+    vanishes while the point slides (slip speed ≫ v0), the secant keeps the friction implicit as a foot slides back into
     stick, where the slope rises from 0 to μ F_y/(2 v0) within one step (the walker's push-off toe; the slope there
     made it slide on at μ F_y instead of sticking, and 0.029 rad of joint-angle error at 1 ms; the secant: 0.008)."""
     d = 0.5 * (abs(y) - y)
