@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-rllib lint bench figures walk results clean clean-cache
+.PHONY: demo test test-rllib lint bench figures walk results clean clean-cache venv-myosuite
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -44,6 +44,15 @@ test-rllib: $(RLLIB_VENV)/.installed
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
+# MyoSuite (myoLegWalk-v0, the walker benchmark's second peer) requires gymnasium < 1.3: its own environment
+MYO_VENV := .venv-myosuite
+venv-myosuite: $(MYO_VENV)/.installed
+$(MYO_VENV)/.installed:
+	$(PYTHON) -m venv $(MYO_VENV) || python3 -m venv $(MYO_VENV)
+	$(MYO_VENV)/bin/python -m pip install -q --upgrade pip
+	$(MYO_VENV)/bin/python -m pip install -q "myosuite>=3.0"
+	touch $@
+
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_body.py
 	$(BIN)/python benchmarks/bench_env.py
@@ -72,7 +81,7 @@ results: $(STAMP)
 	$(BIN)/python agents/results.py runs --out docs/results
 
 clean: clean-cache
-	rm -rf $(VENV) $(RLLIB_VENV) demo_out .pytest_cache .ruff_cache
+	rm -rf $(VENV) $(RLLIB_VENV) $(MYO_VENV) demo_out .pytest_cache .ruff_cache
 
 # numba caches compiled kernels per source file and does not see edits in the files they call or inline
 # (the closed loop inlines the body model): after editing a kernel module, drop every cached kernel.

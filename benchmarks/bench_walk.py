@@ -5,9 +5,12 @@ equilibrium aid (nms_gym/loop/walk.toml), against Gymnasium's Walker2d-v5 measur
    raw loop) and of ``nms_gym.walking.simulate_walk`` (with its 5 ms recording and fall checks) [target >= 100x];
 2. native batching: control steps (20 ms = 20 ROS2-F substeps) per second at N = 1, 64, 1024 walkers (one
    ``advance`` call for all) [target >= 10,000 per core at N = 1024];
-3. Walker2d-v5 (MuJoCo) single env: steps/s and real-time factor, in the same run (skipped without mujoco).
-MyoSuite's myoLegWalk-v0 is not measured: MyoSuite has no wheel on this machine's package index (pip could not
-install it offline), so no figure is given for it.
+3. Walker2d-v5 (MuJoCo) single env: steps/s and real-time factor, in the same run (skipped without mujoco);
+4. MyoSuite's myoLegWalk-v0 (80 muscles, MuJoCo) single env, in the same run: MyoSuite 3.0 requires gymnasium < 1.3
+   and nms_gym's environment has a newer Gymnasium, so it runs in a child process of its own interpreter
+   (``--myosuite-python``, default ``.venv-myosuite/bin/python``, made by ``make venv-myosuite``; skipped if absent).
+Walker2d-v5 and myoLegWalk-v0 take uniform random actions drawn before the clock starts, after 200 warm-up steps,
+and are reset when an episode ends; real-time factor = steps/s × their dt.
 
 Run: ``.venv/bin/python benchmarks/bench_walk.py [--quick] [--json PATH]``. The walkers are started from the
 network's initial state and run open-ended (a batch keeps stepping rows that fell: the cost of a step does not
@@ -18,7 +21,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
 from _common import loadavg, machine_info, verdict
@@ -78,10 +83,45 @@ def bench_walker2d(steps: int) -> dict | None:
     return {"mujoco": mujoco.__version__, "steps_per_s": steps / wall, "dt_s": dt, "rtf": steps / wall * dt}
 
 
+MYOSUITE_CHILD = r"""
+import json, sys, time
+import numpy as np
+import myosuite
+from myosuite.utils import gym
+steps = int(sys.argv[1])
+env = gym.make("myoLegWalk-v0")
+env.reset(seed=0)
+lo, hi = env.action_space.low, env.action_space.high
+acts = np.random.default_rng(0).uniform(lo, hi, (steps + 200, *env.action_space.shape)).astype(np.float32)
+for a in acts[:200]:
+    if any(env.step(a)[2:4]):
+        env.reset()
+t0 = time.perf_counter()
+for a in acts[200:]:
+    if any(env.step(a)[2:4]):
+        env.reset()
+wall = time.perf_counter() - t0
+import mujoco
+dt = float(env.unwrapped.dt)
+print(json.dumps({"myosuite": myosuite.__version__, "mujoco": mujoco.__version__, "steps_per_s": steps / wall,
+                  "dt_s": dt, "rtf": steps / wall * dt, "n_actions": int(env.action_space.shape[0])}))
+"""
+
+
+def bench_myosuite(python: str, steps: int) -> dict | None:
+    """myoLegWalk-v0 in a child process of ``python`` (an interpreter with MyoSuite installed); None if absent."""
+    if not Path(python).exists():
+        return None
+    out = subprocess.run([python, "-c", MYOSUITE_CHILD, str(steps)], capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--myosuite-python", default=".venv-myosuite/bin/python",
+                    help="an interpreter with MyoSuite installed (make venv-myosuite)")
     args = ap.parse_args()
     q = args.quick
     R: dict = {"machine": machine_info(), "loadavg_start": loadavg()}
@@ -89,6 +129,7 @@ def main() -> int:
     R["one_walker_simulate_walk"] = bench_simulate_walk(10.0 if q else 30.0)
     R["batched"] = [bench_loop(n, s) for n, s in ((1, 5.0), (64, 1.0 if q else 2.0), (1024, 0.2 if q else 0.5))]
     R["walker2d"] = bench_walker2d(5000 if q else 20000)
+    R["myolegwalk"] = bench_myosuite(args.myosuite_python, 500 if q else 3000)
     R["loadavg_end"] = loadavg()
     one = R["one_walker_loop"]
     big = R["batched"][-1]
@@ -112,6 +153,15 @@ def main() -> int:
         )
     else:
         print("Walker2d-v5: skipped (pip install 'nms_gym[bench]')")
+    if R["myolegwalk"]:
+        m = R["myolegwalk"]
+        print(
+            f"myoLegWalk-v0 (MyoSuite {m['myosuite']}, MuJoCo {m['mujoco']}, {m['n_actions']} muscles): "
+            f"{m['steps_per_s']:.0f} steps/s, {m['rtf']:.1f}x real time; nms_gym walker (raw loop) / myoLegWalk-v0 "
+            f"real-time factor: {one['rtf_per_walker'] / m['rtf']:.1f}"
+        )
+    else:
+        print(f"myoLegWalk-v0: skipped (no {args.myosuite_python}: make venv-myosuite)")
     print(f"load average start {R['loadavg_start']}, end {R['loadavg_end']}")
     if args.json:
         with open(args.json, "w") as f:
