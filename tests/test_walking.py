@@ -80,11 +80,11 @@ def test_mutual_inhibition_of_the_hip_flexors_puts_two_cpgs_in_anti_phase():
 
 def test_the_walker_needs_its_left_right_inhibition():
     """In walk.toml the start pulses set the initial anti-phase; the hip flexors' mutual inhibition keeps it: with
-    its weight set to 0 the walker fails within 30 s (measured: a Soleus shortens to nothing at 23.5 s)."""
+    its weight set to 0 the walker fails within 30 s (measured: a Hamstrings shortens to nothing at 2.1 s)."""
     text = (Path(__file__).resolve().parents[1] / "nms_gym" / "loop" / "walk.toml").read_text()
-    assert text.count("weight = -2.343") == 2
+    assert text.count("weight = -2.777") == 2
     path = Path(__import__("tempfile").mkdtemp()) / "walk_no_lr.toml"
-    path.write_text(text.replace("weight = -2.343", "weight = 0.0"))
+    path.write_text(text.replace("weight = -2.777", "weight = 0.0"))
     from nms_gym.walking import walks
 
     run = simulate_walk(WalkExperiment(network=str(path), duration_s=30.0))
@@ -225,14 +225,16 @@ def test_the_packaged_walker_walks_40_s_with_its_aid(walk40):
     # the hip does not sag onto the harness (slack above 0.88 m): the legs carry the body
     assert run.x[run.t > 20.0, 1].mean() > 0.88
     # the walker's numbers (40 s, strides after 5 s; README "Walking" has them against the targets)
-    pins = {"speed_m_s": (1.103, 0.02), "stride_time_s": (1.106, 0.01), "stride_length_m": (1.22, 0.02),
-            "hip_rom_deg": (43.3, 1.0), "knee_peak_flexion_deg": (44.7, 1.5), "double_support_pct": (21.0, 1.5),
-            "swing_pct": (39.5, 1.5), "grf_first_peak_bw": (1.43, 0.05), "grf_second_peak_bw": (1.17, 0.05),
-            "corr_hip": (0.776, 0.03)}  # fmt: skip
+    pins = {"speed_m_s": (1.277, 0.02), "stride_time_s": (1.143, 0.01), "stride_length_m": (1.46, 0.02),
+            "hip_rom_deg": (53.9, 1.0), "knee_peak_flexion_deg": (68.9, 1.5), "double_support_pct": (21.2, 1.5),
+            "swing_pct": (39.3, 1.5), "grf_first_peak_bw": (2.46, 0.1), "grf_second_peak_bw": (1.24, 0.05),
+            "corr_hip": (0.952, 0.02), "corr_knee": (0.737, 0.03), "corr_ankle": (0.488, 0.05)}  # fmt: skip
     for k, (v, tol) in pins.items():
         assert m[k] == pytest.approx(v, abs=tol), k
-    # what it does not do: the knee and ankle curves do not follow result21's (README)
-    assert m["corr_knee"] < 0.0 and m["corr_ankle"] < 0.0
+    # what it does not do (README): a hard heel strike and a knee curve short of r = 0.8
+    assert m["grf_first_peak_bw"] > 1.3 and m["corr_knee"] < 0.8
+    # it propels itself: the aid (its guidance towards 1.1 m/s) takes energy out and puts in almost none
+    assert m["aid_work_j_per_stride"] < -30.0 and m["aid_positive_work_j_per_stride"] < 2.0
 
 
 def test_without_aid_the_walker_falls_and_the_fall_is_reported():
@@ -302,9 +304,9 @@ def test_a_free_body_network_without_speeds_starts_at_rest_upright():
 @pytest.mark.slow
 def test_ros2f_on_the_walkers_own_trajectory_meets_the_bound_and_the_gait_does_not_depend_on_the_step():
     """Issue 14 item 1 on a walking trajectory of our own: the walking network from result21's first node, 0.3 s,
-    against a 0.05 ms reference. Measured: 2 ms 0.021, 1 ms (the default) 0.0079, 0.5 ms 0.0024 rad (the same against
-    0.02 ms; with the friction's slope in W instead of its secant, before: 0.067 / 0.029 / 0.0028;
-    nms_gym.body.integrate). The gait
+    against a 0.05 ms reference. Measured: 2 ms 0.014, 1 ms (the default) 0.0039, 0.5 ms 0.0015 rad (the same against
+    0.02 ms; the first routing's walker, walk_tuned_v1.json: 0.021 / 0.0079 / 0.0024, and with the friction's slope in
+    W instead of its secant 0.067 / 0.029 / 0.0028; nms_gym.body.integrate). The gait
     itself is the same at 1 and 0.5 ms: 40-s metrics within 2 % (speed), 1 % (stride time) and 1.5 deg (hip ROM)
     of each other."""
 
@@ -315,8 +317,8 @@ def test_ros2f_on_the_walkers_own_trajectory_meets_the_bound_and_the_gait_does_n
     ref = joints(5e-5)
     err = {h: float(np.abs(joints(h) - ref).max()) for h in (0.002, 0.001, 0.0005)}
     assert err[0.001] <= 0.01, err  # the issue's bound at the default step
-    assert err[0.0005] < 0.004, err
-    assert err[0.002] > 2 * err[0.001] > 2 * 2 * err[0.0005], err  # ~second order (ratios 2.6 and 3.3 measured)
+    assert err[0.0005] < 0.003, err
+    assert err[0.002] > 2 * err[0.001] > 2 * 2 * err[0.0005], err  # ~second order (ratios 3.6 and 2.6 measured)
     text = (Path(__file__).resolve().parents[1] / "nms_gym" / "loop" / "walk.toml").read_text()
     fine = Path(__import__("tempfile").mkdtemp()) / "walk_half_ms.toml"
     fine.write_text(text.replace("\nsubstep = 0.001 ", "\nsubstep = 0.0005"))
@@ -331,24 +333,24 @@ def test_ros2f_on_the_walkers_own_trajectory_meets_the_bound_and_the_gait_does_n
 def test_a_run_without_a_gait_is_not_walking_and_the_lowest_aid_is_searched_downwards():
     """alpha_MLR = 0 deletes the rhythm at pattern formation: the aided body does not fall (the pitch stabiliser and
     the harness hold it) but it does not walk either, and ``walks`` says so. The lowest aid that walks 20 s, of 1.0
-    and 0.8, is 1.0 (at 0.8 the walker fails after 8.2 s: measured, README)."""
+    0.9 and 0.2, is 0.9 (at 0.2 the walker falls within 1.6 s: measured, README)."""
     from nms_gym.walking import lowest_aid, walks
 
     still = simulate_walk(WalkExperiment(duration_s=20.0, alpha_mlr=0.0))
     m = walk_metrics(still)
     assert not still.fell
     assert not walks(still, m)
-    assert lowest_aid(WalkExperiment(), levels=(1.0, 0.8), duration_s=20.0) == 1.0
+    assert lowest_aid(WalkExperiment(), levels=(1.0, 0.9, 0.2), duration_s=20.0) == 0.9
 
 
 def test_stepping_on_the_harness_is_not_walking():
     """The same strides with the hip 10 cm lower (below the harness's 0.88 m rest height on average: the harness
-    carries part of the weight) are not walking; the packaged walker's own run is (hip 0.95 m)."""
+    carries part of the weight) are not walking; the packaged walker's own run is (hip 0.92 m)."""
     from nms_gym.walking import walks
 
     run = simulate_walk(WalkExperiment(duration_s=20.0))
     m = walk_metrics(run)
-    assert walks(run, m) and run.x[run.t >= 5.0, 1].mean() > 0.93
+    assert walks(run, m) and run.x[run.t >= 5.0, 1].mean() > 0.9
     low = run.x.copy()
     low[:, 1] -= 0.1
     assert not walks(dataclasses.replace(run, x=low), m)

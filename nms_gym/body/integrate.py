@@ -23,8 +23,8 @@ under body weight d_p ≈ 4·10⁴ N s/m, a damper with a time constant of tens 
 get wrong. Where a point slides the slope vanishes but the secant does not (μ F_y over the slip speed), so the friction
 stays implicit when the point decelerates back into stick within a step: with the slope (this module's scheme until the
 walker), the CPG walker's push-off toe slid on at the friction limit μ F_y where the converged solution re-sticks, 0.029
-rad of joint-angle error over 0.3 s at 1 ms; with the secant 0.0079 (the walker's row below). ROS2 stays second order
-with any W, so the choice costs no order; it costs some accuracy on runs that do not re-stick (1 ms: the open-loop
+rad of joint-angle error over 0.3 s at 1 ms; with the secant 0.0079 (the first routing's rows below). ROS2 stays second
+order with any W, so the choice costs no order; it costs some accuracy on runs that do not re-stick (1 ms: the open-loop
 replay 0.0027 → 0.0032 rad over 0.3 s and 0.013 → 0.016 over 0.6 s, standing 0.0011 → 0.0012, the free-trunk hip-swing
 loop of ``tests/test_loop.py`` 0.0012 → 0.0019; the drop unchanged), and it keeps more hard landings finite
 (``research/integrator/landings.py``: 51 of 60 at 1 ms, the slope 35). The arithmetic mean of slope and secant (A/B)
@@ -55,16 +55,17 @@ standing, swaying ankle/knee muscles, 1 s         CE only  0.0092   0.041    0.0
 \                                                 ROS2-F   0.00011  0.00037  **0.0012**  0.0042
 5 cm drop onto the feet, 0.5 s                    CE only  0.0064   0.010    0.023       0.057
 \                                                 ROS2-F   0.00013  0.0005   **0.0018**  0.0067
-the CPG walker (closed loop, walk.toml), 0.3 s    ROS2-F   0.00084  0.0024   **0.0079**  0.021
+the CPG walker (closed loop, walk.toml), 0.3 s    ROS2-F   0.00047  0.0015   **0.0039**  0.014
+its first routing (walk_tuned_v1.json), 0.3 s     ROS2-F   0.00084  0.0024   0.0079      0.021
 \                                                 slope W  —        0.0028   0.029       0.067
 ================================================  =======  =======  =======  ==========  ======
 
 The walker's rows: the walking network from result21's first node against the same loop at 0.02 ms (which agrees with
-0.04 ms to 3·10⁻⁵ rad over 0.3 s, 5·10⁻⁵ over 5 s); "slope W": ROS2-F with the friction's slope instead of its secant
-(the scheme before the walker), whose replay rows were 0.00043 / 0.0010 / 0.0027 / 0.010 over 0.3 s and 0.0011 / 0.0042
-/ 0.013 / 0.064 over 0.6 s, standing 8e-5 / 0.0003 / 0.0011 / 0.0041. Over 5 s at 1 ms the walker's largest deviation
-per second is 0.0079, 0.0049, 0.0050, 0.0101, 0.0085 rad (0.5 ms: ≤ 0.0041), with its phase drift
-(``research/walk/accuracy.py``).
+0.04 ms to 2·10⁻⁵ rad over 0.3 s); "slope W": ROS2-F with the friction's slope instead of its secant (the scheme before
+the walker), whose replay rows were 0.00043 / 0.0010 / 0.0027 / 0.010 over 0.3 s and 0.0011 / 0.0042 / 0.013 / 0.064
+over 0.6 s, standing 8e-5 / 0.0003 / 0.0011 / 0.0041. Over 5 s at 1 ms the walker's largest deviation per second grows,
+0.0049, 0.0064, 0.010, 0.012, 0.023 rad (0.5 ms: ≤ 0.0096; the reference is 2.6·10⁻⁴ rad off 0.04 ms by then), with the
+gait's sensitive phase (``research/walk/accuracy.py``).
 
 ROS2-F is second order on these runs (the CE-only W: first). RK4 needs 0.2 ms for 0.01 rad on the replay. (The CE-only
 0.25 ms column is from the ``contact-integrator`` study; the ROS2-F rows were measured with the secant, the 0.5–2 ms
@@ -104,7 +105,7 @@ from .model import Gait2de
 from .params import S_CE_W
 
 DEFAULT_DT = 1e-3  # s, ROS2 step (max joint-angle error: 0.0046 rad on the 3 s held hip swing, 2 ms gives 0.019;
-# free body, result21 replay over 0.3 s: 0.0032 rad, 2 ms gives 0.012; the CPG walker 0.0079; module docstring)
+# free body, result21 replay over 0.3 s: 0.0032 rad, 2 ms gives 0.012; the CPG walker 0.0039; module docstring)
 RK4_DT = 0.25e-3  # s, the RK4 step that keeps the swing within 0.01 rad
 # "ros2-ce": ROS2 with the CE-only W for a free body in contact too (the scheme before ROS2-F), for comparisons
 METHODS = {"ros2": K.METHOD_ROS2, "ros2-ce": K.METHOD_ROS2, "rk4": K.METHOD_RK4}

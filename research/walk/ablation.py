@@ -11,7 +11,7 @@ import tempfile
 from pathlib import Path
 
 from nms_gym.loop import LoopConfig
-from nms_gym.walking import WalkExperiment, simulate_walk, walk_metrics
+from nms_gym.walking import WalkExperiment, simulate_walk, walk_metrics, walks
 
 
 def _with_aid(**changes: float) -> str:
@@ -33,15 +33,24 @@ def main() -> None:
         ("no pitch stabiliser", _with_aid(pitch_stiffness=0.0, pitch_damping=0.0), None),
         ("no harness spring", _with_aid(height_stiffness=0.0, height_damping=0.0), None),
         ("no horizontal guidance", _with_aid(guide_damping=0.0), None),
-    ] + [(f"aid level {a:g}", "walk", a) for a in (0.8, 0.6, 0.5, 0.4, 0.2, 0.0)]
-    print(f"| aid ({dur:g} s) | walked (s) | fell | speed (m/s) | aid work / stride (J) | positive work / stride (J) |")
-    print("|---|---|---|---|---|---|")
+        ("pitch stabiliser halved", _with_aid(pitch_stiffness=500.0, pitch_damping=90.0), None),
+        ("pitch stabiliser: stiffness only", _with_aid(pitch_damping=0.0), None),
+        ("pitch stabiliser: damping only", _with_aid(pitch_stiffness=0.0), None),
+        ("guidance halved", _with_aid(guide_damping=75.0), None),
+        ("guidance doubled", _with_aid(guide_damping=300.0), None),
+    ] + [(f"guidance speed {v:g} m/s", _with_aid(guide_speed=v), None) for v in (0.8, 1.0, 1.05, 1.15, 1.2, 1.3, 1.5)]
+    cases += [(f"aid level {a:g}", "walk", a) for a in (0.9, 0.8, 0.6, 0.5, 0.4, 0.2, 0.0)]
+    print(f"| aid ({dur:g} s) | walked (s) | fell | walks | strides | speed (m/s) | mean hip height (m) | aid work / "
+          f"stride (J) | positive work / stride (J) |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
     for name, net, level in cases:
         run = simulate_walk(dataclasses.replace(WalkExperiment(network=net, duration_s=dur), aid=level))
         m = walk_metrics(run)
+        hip = float(run.x[run.t >= 5.0, 1].mean()) if run.t[-1] > 5.0 else float("nan")
         print(
-            f"| {name} | {run.walked_s:.2f} | {run.fall_reason or 'no'} | {m['speed_m_s']:.3f} | "
-            f"{m['aid_work_j_per_stride']:.1f} | {m['aid_positive_work_j_per_stride']:.1f} |"
+            f"| {name} | {run.walked_s:.2f} | {run.fall_reason or 'no'} | {'yes' if walks(run, m) else 'no'} | "
+            f"{m['n_strides']:.0f} | {m['speed_m_s']:.3f} | {hip:.3f} | {m['aid_work_j_per_stride']:.1f} | "
+            f"{m['aid_positive_work_j_per_stride']:.1f} |"
         )
 
 

@@ -146,6 +146,8 @@ def sq(v: float, target: float, scale: float) -> float:
 
 LOW_AID = float(__import__("os").environ.get("TUNE_LOW_AID", "0"))  # also try to walk at this aid level (0: off)
 LOW_DUR = float(__import__("os").environ.get("TUNE_LOW_DUR", "10"))  # s, for so long
+# BW, the first GRF peak's scale in the objective (0.15: a peak beyond 1.9 BW hits the cap of 25 and has no slope)
+GRF_SCALE = float(__import__("os").environ.get("TUNE_GRF_SCALE", "0.15"))
 
 
 def cost(x: np.ndarray, duration: float, tmp: Path) -> tuple[float, dict]:
@@ -174,7 +176,7 @@ def cost(x: np.ndarray, duration: float, tmp: Path) -> tuple[float, dict]:
     late = run.t >= 0.5 * run.t[-1]
     c += 40.0 * max(0.0, 0.9 - float(run.x[late, 1].mean())) / 0.05
     c += 4 * sq(m["speed_m_s"], 1.2, 0.15) + sq(m["stride_time_s"], 1.1, 0.1) + sq(m["hip_rom_deg"], 42, 6)
-    c += sq(m["knee_peak_flexion_deg"], 60, 10) + sq(m["grf_first_peak_bw"], 1.15, 0.15)
+    c += sq(m["knee_peak_flexion_deg"], 60, 10) + sq(m["grf_first_peak_bw"], 1.15, GRF_SCALE)
     c += (
         sq(m["stride_time_cv_pct"], 1.5, 2.0)
         + sq(m["grf_second_peak_bw"], 1.15, 0.15)
