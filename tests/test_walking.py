@@ -332,7 +332,7 @@ def test_ros2f_on_the_walkers_own_trajectory_meets_the_bound_and_the_gait_does_n
 
 def test_a_run_without_a_gait_is_not_walking_and_the_lowest_aid_is_searched_downwards():
     """alpha_MLR = 0 deletes the rhythm at pattern formation: the aided body does not fall (the pitch stabiliser and
-    the harness hold it) but it does not walk either, and ``walks`` says so. The lowest aid that walks 20 s, of 1.0
+    the harness hold it) but it does not walk either, and ``walks`` says so. The lowest aid that walks 20 s, of 1.0,
     0.9 and 0.2, is 0.9 (at 0.2 the walker falls within 1.6 s: measured, README)."""
     from nms_gym.walking import lowest_aid, walks
 
