@@ -166,8 +166,9 @@ def contact_friction_damping(y: float, vx: float, vy: float, k: float, c: float,
     −∂F_x/∂ẋ), clipped at 0 (below 0 only where F_y < 0: the point in the air, or leaving the ground fast). The
     integrator's W for a free body in contact uses it (:mod:`nms_gym.body.integrate`): unlike the slope, which
     vanishes while the point slides (slip speed ≫ v0), the secant keeps the friction implicit as a foot slides back into
-    stick, where the slope rises from 0 to μ F_y/(2 v0) within one step (the walker's push-off toe; the slope there
-    made it slide on at μ F_y instead of sticking, and 0.029 rad of joint-angle error at 1 ms; the secant: 0.008)."""
+    stick, where the slope rises from 0 to μ F_y/(2 v0) within one step (the CPG walker's push-off toe: with the
+    slope it slid on at μ F_y instead of sticking, 0.029 rad of joint-angle error at 1 ms on the walker of
+    ``research/walk/walk_tuned_v1.json``; with the secant 0.0079)."""
     d = 0.5 * (abs(y) - y)
     fy = (k * d * d * d - linear * y) * (1.0 - c * vy)
     z = 0.5 * vx / v0
