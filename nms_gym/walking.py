@@ -156,6 +156,12 @@ class WalkRun:
     experiment: WalkExperiment
     loop: ClosedLoop
 
+    @property
+    def settled(self) -> np.ndarray:
+        """(K,) bool: the samples from ``experiment.settle_s`` on, the ones the metrics measure (a run that ended
+        before ``settle_s``: its last sample)."""
+        return self.t >= min(self.experiment.settle_s, self.t[-1])
+
 
 def _fall_reason(x: np.ndarray, stick: np.ndarray) -> str:
     if x[1] < FALL_HIP_HEIGHT_M:
@@ -234,8 +240,7 @@ def gait_reference() -> dict[str, np.ndarray]:
 def walk_metrics(run: WalkRun) -> dict[str, float]:
     """The gait metrics of a walk (:data:`WALK_METRIC_NAMES`; NaN where undefined, e.g. fewer than the strides
     :mod:`nms_gym.gait` needs after ``settle_s``)."""
-    exp = run.experiment
-    keep = run.t >= min(exp.settle_s, run.t[-1])
+    keep = run.settled
     values: dict[str, float] = dict.fromkeys(WALK_METRIC_NAMES, math.nan)
     aid = run.loop.body.aid
     values.update(walked_s=run.walked_s, fell=float(run.fell), aid_level=0.0 if aid is None else aid.aid)
@@ -280,8 +285,7 @@ def walks(run: WalkRun, metrics: dict[str, float] | None = None) -> bool:
     aid = run.loop.body.aid
     if aid is None or aid.aid == 0.0 or aid.height_stiffness == 0.0:  # no harness that could carry the body
         return True
-    late = run.t >= min(run.experiment.settle_s, run.t[-1])
-    return float(run.x[late, 1].mean()) >= aid.height_ref
+    return float(run.x[run.settled, 1].mean()) >= aid.height_ref
 
 
 def lowest_aid(exp: WalkExperiment, levels: tuple[float, ...] = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.2, 0.0),
@@ -310,7 +314,7 @@ NORMAL_EMG_WINDOWS: dict[str, tuple[tuple[float, float], ...]] = {
 
 def _events_after(run: WalkRun) -> tuple[GaitRecording, GaitEvents]:
     """The recording from ``settle_s`` on (as :func:`walk_metrics` measures it) and its gait events."""
-    keep = run.t >= min(run.experiment.settle_s, run.t[-1])
+    keep = run.settled
     rec = GaitRecording.from_gait2de(
         run.t[keep], run.x[keep], run.grf[keep], body_mass_kg=run.loop.body.params.body_mass
     )
@@ -387,7 +391,7 @@ def write_walk_figures(run: WalkRun, out: str | Path) -> list[Path]:
 
     # 4. excitations (MN outputs) over the gait cycle, right leg, with normal EMG windows
     if hs.size >= 2:
-        keep = run.t >= min(run.experiment.settle_s, run.t[-1])
+        keep = run.settled
         fig, axs = new_figure(4, 2, figsize=(10, 8), sharex=True)
         for m, ax in zip(layout.MUSCLES_PER_SIDE, axs.ravel(), strict=True):
             c = normalise_cycles(run.t[keep], run.u[keep, layout.muscle_index(f"R_{m}")], hs)
