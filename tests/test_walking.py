@@ -78,18 +78,29 @@ def test_mutual_inhibition_of_the_hip_flexors_puts_two_cpgs_in_anti_phase():
     np.testing.assert_array_equal(same.joint("R_hip"), same.joint("L_hip"))
 
 
-def test_the_walker_needs_its_left_right_inhibition():
-    """In walk.toml the start pulses set the initial anti-phase; the hip flexors' mutual inhibition keeps it: with
-    its weight set to 0 the walker fails within 30 s (measured: a Hamstrings shortens to nothing at 2.1 s)."""
+def test_the_walker_keeps_anti_phase_without_its_left_right_inhibition():
+    """In walk.toml the start pulses set the initial anti-phase and the hip flexors' mutual inhibition (w = -2.725)
+    couples the legs; with its weight set to 0 the walker still walks 30 s in anti-phase (the foot-load sensors
+    hold a loaded leg's flexor half-centre off), but slower: 0.982 m/s against 1.179 (measured; the first routing's
+    and walk_tuned_v2.json's walkers failed within 2.1 s without it)."""
     text = (Path(__file__).resolve().parents[1] / "nms_gym" / "loop" / "walk.toml").read_text()
-    assert text.count("weight = -2.777") == 2
+    assert text.count("weight = -2.725") == 2
     path = Path(__import__("tempfile").mkdtemp()) / "walk_no_lr.toml"
-    path.write_text(text.replace("weight = -2.777", "weight = 0.0"))
-    from nms_gym.walking import walks
+    path.write_text(text.replace("weight = -2.725", "weight = 0.0"))
+    from nms_gym.walking import _events_after, walks
 
-    run = simulate_walk(WalkExperiment(network=str(path), duration_s=30.0))
-    assert run.fell and run.walked_s < 30.0
-    assert not walks(run)
+    speeds = []
+    for net in ("walk", str(path)):
+        run = simulate_walk(WalkExperiment(network=net, duration_s=30.0))
+        m = walk_metrics(run)
+        assert walks(run, m), net
+        _, ev = _events_after(run)
+        r, left = ev.right.heel_strikes, ev.left.heel_strikes
+        stride = np.median(np.diff(r))
+        lags = [((left[left > t][0] - t) / stride) for t in r[:-1] if np.any(left > t)]
+        assert np.median(lags) == pytest.approx(0.5, abs=0.03), net
+        speeds.append(m["speed_m_s"])
+    assert speeds[0] == pytest.approx(1.179, abs=0.01) and speeds[1] == pytest.approx(0.982, abs=0.01)
 
 
 def test_a_zero_weight_synapse_changes_nothing():
@@ -199,15 +210,15 @@ def test_walk_toml_drives_every_muscle_once_and_tags_every_value():
 
 
 @pytest.fixture(scope="module")
-def walk40():
-    run = simulate_walk(WalkExperiment(duration_s=40.0))
+def walk60():
+    run = simulate_walk(WalkExperiment(duration_s=60.0))
     return run, walk_metrics(run)
 
 
-def test_the_packaged_walker_walks_40_s_with_its_aid(walk40):
+def test_the_packaged_walker_walks_60_s_with_its_aid_and_meets_the_gait_targets(walk60):
     from nms_gym.walking import walks
 
-    run, m = walk40
+    run, m = walk60
     assert not run.fell, run.fall_reason
     assert walks(run, m)
     assert set(m) == set(WALK_METRIC_NAMES)
@@ -224,17 +235,24 @@ def test_the_packaged_walker_walks_40_s_with_its_aid(walk40):
     assert m["speed_m_s"] > 0.7
     # the hip does not sag onto the harness (slack above 0.88 m): the legs carry the body
     assert run.x[run.t > 20.0, 1].mean() > 0.88
-    # the walker's numbers (40 s, strides after 5 s; README "Walking" has them against the targets)
-    pins = {"speed_m_s": (1.277, 0.02), "stride_time_s": (1.143, 0.01), "stride_length_m": (1.46, 0.02),
-            "hip_rom_deg": (53.9, 1.0), "knee_peak_flexion_deg": (68.9, 1.5), "double_support_pct": (21.2, 1.5),
-            "swing_pct": (39.3, 1.5), "grf_first_peak_bw": (2.46, 0.1), "grf_second_peak_bw": (1.24, 0.05),
-            "corr_hip": (0.952, 0.02), "corr_knee": (0.737, 0.03), "corr_ankle": (0.488, 0.05)}  # fmt: skip
+    # the walker's numbers (60 s, strides after 5 s: docs/walk/metrics.json; README "Walking" has them against the
+    # targets)
+    pins = {"speed_m_s": (1.1386, 0.005), "stride_time_s": (1.086, 0.005), "stride_length_m": (1.2365, 0.005),
+            "hip_rom_deg": (48.36, 0.3), "knee_peak_flexion_deg": (52.87, 0.3), "double_support_pct": (24.42, 0.5),
+            "swing_pct": (37.77, 0.5), "grf_first_peak_bw": (1.2714, 0.01), "grf_second_peak_bw": (1.079, 0.01),
+            "corr_hip": (0.9654, 0.003), "corr_knee": (0.8046, 0.003), "corr_ankle": (0.6046, 0.01)}  # fmt: skip
     for k, (v, tol) in pins.items():
         assert m[k] == pytest.approx(v, abs=tol), k
-    # what it does not do (README): a hard heel strike and a knee curve short of r = 0.8
-    assert m["grf_first_peak_bw"] > 1.3 and m["corr_knee"] < 0.8
-    # it propels itself: the aid (its guidance towards 1.1 m/s) takes energy out and puts in almost none
-    assert m["aid_work_j_per_stride"] < -30.0 and m["aid_positive_work_j_per_stride"] < 2.0
+    # issue 14's targets at the default aid and command, each met (README: the ones that are not, speed set by the
+    # command and walking without the aid, are other runs)
+    targets = {"speed_m_s": (1.0, 1.4), "stride_time_s": (1.0, 1.2), "stride_length_m": (1.1, 1.5),
+               "hip_rom_deg": (35.0, 50.0), "knee_peak_flexion_deg": (50.0, 70.0), "double_support_pct": (15.0, 30.0),
+               "grf_first_peak_bw": (1.0, 1.3), "grf_second_peak_bw": (1.0, 1.3), "corr_hip": (0.8, 1.0),
+               "corr_knee": (0.8, 1.0), "corr_ankle": (0.5, 1.0)}  # fmt: skip
+    for k, (lo, hi) in targets.items():
+        assert lo <= m[k] <= hi, (k, m[k])
+    # the aid (its guidance towards 1.1 m/s) takes some energy out and puts a little in
+    assert -20.0 < m["aid_work_j_per_stride"] < -5.0 and m["aid_positive_work_j_per_stride"] < 4.0
 
 
 def test_without_aid_the_walker_falls_and_the_fall_is_reported():
@@ -304,8 +322,8 @@ def test_a_free_body_network_without_speeds_starts_at_rest_upright():
 @pytest.mark.slow
 def test_ros2f_on_the_walkers_own_trajectory_meets_the_bound_and_the_gait_does_not_depend_on_the_step():
     """Issue 14 item 1 on a walking trajectory of our own: the walking network from result21's first node, 0.3 s,
-    against a 0.05 ms reference. Measured: 2 ms 0.014, 1 ms (the default) 0.0039, 0.5 ms 0.0015 rad (the same against
-    0.02 ms; the first routing's walker, walk_tuned_v1.json: 0.021 / 0.0079 / 0.0024, and with the friction's slope in
+    against a 0.05 ms reference. Measured against 0.02 ms: 2 ms 0.015, 1 ms (the default) 0.0060, 0.5 ms 0.0019 rad
+    (walk_tuned_v2.json's walker: 0.014 / 0.0039 / 0.0015; the first routing's walker, walk_tuned_v1.json: 0.021 / 0.0079 / 0.0024, and with the friction's slope in
     W instead of its secant 0.067 / 0.029 / 0.0028; nms_gym.body.integrate). The gait
     itself is the same at 1 and 0.5 ms: 40-s metrics within 2 % (speed), 1 % (stride time) and 1.5 deg (hip ROM)
     of each other."""
@@ -333,7 +351,7 @@ def test_ros2f_on_the_walkers_own_trajectory_meets_the_bound_and_the_gait_does_n
 def test_a_run_without_a_gait_is_not_walking_and_the_lowest_aid_is_searched_downwards():
     """alpha_MLR = 0 deletes the rhythm at pattern formation: the aided body does not fall (the pitch stabiliser and
     the harness hold it) but it does not walk either, and ``walks`` says so. The lowest aid that walks 20 s, of 1.0,
-    0.9 and 0.2, is 0.9 (at 0.2 the walker falls within 1.6 s: measured, README)."""
+    0.9 and 0.2, is 0.9 (at 0.2 the walker falls within 1.9 s: measured, README)."""
     from nms_gym.walking import lowest_aid, walks
 
     still = simulate_walk(WalkExperiment(duration_s=20.0, alpha_mlr=0.0))
@@ -345,7 +363,7 @@ def test_a_run_without_a_gait_is_not_walking_and_the_lowest_aid_is_searched_down
 
 def test_stepping_on_the_harness_is_not_walking():
     """The same strides with the hip 10 cm lower (below the harness's 0.88 m rest height on average: the harness
-    carries part of the weight) are not walking; the packaged walker's own run is (hip 0.92 m)."""
+    carries part of the weight) are not walking; the packaged walker's own run is (hip 0.905 m)."""
     from nms_gym.walking import walks
 
     run = simulate_walk(WalkExperiment(duration_s=20.0))

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nms_gym.walking import WalkExperiment, simulate_walk, walk_metrics, walks
+from nms_gym.walking import WalkExperiment, largest_push, simulate_walk, walk_metrics, walks
 
 BASE = tomllib.loads(
     Path(
@@ -92,7 +92,7 @@ def apply(x: np.ndarray) -> tuple[dict, float]:
     sigma = 10.0
     for (_, path, _, _), v in zip(PARAMS, x, strict=True):
         joint, table = path[0], path[1]
-        v = float(v)
+        v = float(f"{float(v):.4g}")  # the precision write_toml.py writes: the set evaluated is the set written
         if joint == "cmd":
             sigma = v
         elif joint == "syn":
@@ -137,6 +137,9 @@ def _toml(raw: dict) -> str:
     return out.getvalue()
 
 
+# weight of each joint's correlation shortfall max(0, target - r): a shortfall of 0.1 costs 0.1 * weight
+CORR_W = float(__import__("os").environ.get("TUNE_CORR_W", "4"))
+CORR_MARGIN = float(__import__("os").environ.get("TUNE_CORR_MARGIN", "0"))  # aim this far above each target
 KNEE_W = {"knee": float(__import__("os").environ.get("TUNE_KNEE_W", "4"))}
 
 
@@ -146,6 +149,7 @@ def sq(v: float, target: float, scale: float) -> float:
 
 LOW_AID = float(__import__("os").environ.get("TUNE_LOW_AID", "0"))  # also try to walk at this aid level (0: off)
 LOW_DUR = float(__import__("os").environ.get("TUNE_LOW_DUR", "10"))  # s, for so long
+PUSH = float(__import__("os").environ.get("TUNE_PUSH", "0"))  # N: also require recovering this push (0: off)
 # BW, the first GRF peak's scale in the objective (0.15: a peak beyond 1.9 BW hits the cap of 25 and has no slope)
 GRF_SCALE = float(__import__("os").environ.get("TUNE_GRF_SCALE", "0.15"))
 
@@ -160,6 +164,13 @@ def cost(x: np.ndarray, duration: float, tmp: Path) -> tuple[float, dict]:
             extra = 3.0 * (LOW_DUR - low.walked_s) * 10.0 / LOW_DUR + (0.0 if walks(low) else 15.0)
         except Exception:
             extra = 30.0
+    if PUSH > 0:  # item 7: a push of PUSH N for 0.1 s at mid-stance, each way, then still walking 10 s
+        for direction in (1.0, -1.0):
+            try:
+                got, _ = largest_push(WalkExperiment(network=str(tmp), sigma_s=sigma), direction, forces=(PUSH,))
+            except Exception:
+                got = 0.0
+            extra += 0.0 if got >= PUSH else 15.0
     try:
         run = simulate_walk(WalkExperiment(network=str(tmp), duration_s=duration, sigma_s=sigma, settle_s=4.0))
     except Exception as exc:
@@ -184,8 +195,9 @@ def cost(x: np.ndarray, duration: float, tmp: Path) -> tuple[float, dict]:
         + sq(m["swing_pct"], 38, 6)
     )
     for j, tgt in (("hip", 0.8), ("knee", 0.8), ("ankle", 0.5)):
+        tgt += CORR_MARGIN
         v = m[f"corr_{j}"]
-        c += KNEE_W.get(j, 4.0) * (max(0.0, tgt - v) if math.isfinite(v) else 2.0)
+        c += KNEE_W.get(j, CORR_W) * (max(0.0, tgt - v) if math.isfinite(v) else 2.0)
     return c + extra, m
 
 
@@ -215,11 +227,11 @@ def main() -> None:
             print(
                 f"[{i}] cost {best:.2f}", {k: round(v, 3) for k, v in m.items() if not isinstance(v, str)}, flush=True
             )
-            print("   x =", {p[0]: round(float(v), 3) for p, v in zip(PARAMS, x, strict=True)}, flush=True)
+            print("   x =", {p[0]: float(f"{float(v):.4g}") for p, v in zip(PARAMS, x, strict=True)}, flush=True)
         else:
             step *= 0.98
         step = np.maximum(step, 0.01 * (hi - lo))
-    print("final", {p[0]: round(float(v), 4) for p, v in zip(PARAMS, x, strict=True)})
+    print("final", {p[0]: float(f"{float(v):.4g}") for p, v in zip(PARAMS, x, strict=True)})
 
 
 if __name__ == "__main__":
