@@ -323,10 +323,10 @@ def test_a_free_body_network_without_speeds_starts_at_rest_upright():
 def test_ros2f_on_the_walkers_own_trajectory_meets_the_bound_and_the_gait_does_not_depend_on_the_step():
     """Issue 14 item 1 on a walking trajectory of our own: the walking network from result21's first node, 0.3 s,
     against a 0.05 ms reference. Measured against 0.02 ms: 2 ms 0.015, 1 ms (the default) 0.0060, 0.5 ms 0.0019 rad
-    (walk_tuned_v2.json's walker: 0.014 / 0.0039 / 0.0015; the first routing's walker, walk_tuned_v1.json: 0.021 / 0.0079 / 0.0024, and with the friction's slope in
-    W instead of its secant 0.067 / 0.029 / 0.0028; nms_gym.body.integrate). The gait
-    itself is the same at 1 and 0.5 ms: 40-s metrics within 2 % (speed), 1 % (stride time) and 1.5 deg (hip ROM)
-    of each other."""
+    (walk_tuned_v2.json's walker: 0.014 / 0.0039 / 0.0015; the first routing's walker, walk_tuned_v1.json: 0.021 /
+    0.0079 / 0.0024, and with the friction's slope in W instead of its secant 0.067 / 0.029 / 0.0028;
+    nms_gym.body.integrate). The gait itself is the same at 1 and 0.5 ms: 40-s metrics within 2 % (speed), 1 %
+    (stride time) and 1.5 deg (hip ROM) of each other."""
 
     def joints(h: float) -> np.ndarray:
         cfg = dataclasses.replace(LoopConfig.packaged("walk"), substep=h)
