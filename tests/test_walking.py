@@ -52,6 +52,16 @@ def _phase_lag(a: np.ndarray, b: np.ndarray, dt: float) -> float:
     return float(np.median(lags))
 
 
+def _heel_strike_lag(run) -> float:
+    """Median lag of the left heel strikes behind the right ones in a walk, as a fraction of the median stride."""
+    from nms_gym.walking import _events_after
+
+    _, ev = _events_after(run)
+    r, left = ev.right.heel_strikes, ev.left.heel_strikes
+    stride = np.median(np.diff(r))
+    return float(np.median([(left[left > t][0] - t) / stride for t in r[:-1] if np.any(left > t)]))
+
+
 def test_mutual_inhibition_of_the_hip_flexors_puts_two_cpgs_in_anti_phase():
     """The left/right mechanism of walk.toml on the held body: two identical hip CPGs, the left one's start pulse 0.1 s
     after the right one's. Uncoupled they stay near in phase (measured lag 0.087 of a period over 20-30 s); with the
@@ -87,18 +97,14 @@ def test_the_walker_keeps_anti_phase_without_its_left_right_inhibition():
     assert text.count("weight = -2.725") == 2
     path = Path(__import__("tempfile").mkdtemp()) / "walk_no_lr.toml"
     path.write_text(text.replace("weight = -2.725", "weight = 0.0"))
-    from nms_gym.walking import _events_after, walks
+    from nms_gym.walking import walks
 
     speeds = []
     for net in ("walk", str(path)):
         run = simulate_walk(WalkExperiment(network=net, duration_s=30.0))
         m = walk_metrics(run)
         assert walks(run, m), net
-        _, ev = _events_after(run)
-        r, left = ev.right.heel_strikes, ev.left.heel_strikes
-        stride = np.median(np.diff(r))
-        lags = [((left[left > t][0] - t) / stride) for t in r[:-1] if np.any(left > t)]
-        assert np.median(lags) == pytest.approx(0.5, abs=0.03), net
+        assert _heel_strike_lag(run) == pytest.approx(0.5, abs=0.03), net
         speeds.append(m["speed_m_s"])
     assert speeds[0] == pytest.approx(1.179, abs=0.01) and speeds[1] == pytest.approx(0.982, abs=0.01)
 
@@ -224,13 +230,7 @@ def test_the_packaged_walker_walks_60_s_with_its_aid_and_meets_the_gait_targets(
     assert set(m) == set(WALK_METRIC_NAMES)
     assert m["n_strides"] >= 10
     # the legs alternate: the left heel strikes half a stride after the right
-    from nms_gym.walking import _events_after
-
-    _, ev = _events_after(run)
-    r, left = ev.right.heel_strikes, ev.left.heel_strikes
-    stride = np.median(np.diff(r))
-    lags = [((left[left > t][0] - t) / stride) for t in r[:-1] if np.any(left > t)]
-    assert np.median(lags) == pytest.approx(0.5, abs=0.08)
+    assert _heel_strike_lag(run) == pytest.approx(0.5, abs=0.08)
     assert 0.9 < m["stride_time_s"] < 1.3
     assert m["speed_m_s"] > 0.7
     # the hip does not sag onto the harness (slack above 0.88 m): the legs carry the body

@@ -87,12 +87,17 @@ def _get(raw: dict, path: tuple) -> float:
     return c.get("params", {}).get(key, 1.0 if key == "w_pf_mn" else 0.0)
 
 
+def written(v: float) -> float:
+    """``v`` at the precision write_toml.py writes (4 significant digits): the set evaluated is the set written."""
+    return float(f"{float(v):.4g}")
+
+
 def apply(x: np.ndarray) -> tuple[dict, float]:
     raw = copy.deepcopy(BASE)
     sigma = 10.0
     for (_, path, _, _), v in zip(PARAMS, x, strict=True):
         joint, table = path[0], path[1]
-        v = float(f"{float(v):.4g}")  # the precision write_toml.py writes: the set evaluated is the set written
+        v = written(v)
         if joint == "cmd":
             sigma = v
         elif joint == "syn":
@@ -227,11 +232,11 @@ def main() -> None:
             print(
                 f"[{i}] cost {best:.2f}", {k: round(v, 3) for k, v in m.items() if not isinstance(v, str)}, flush=True
             )
-            print("   x =", {p[0]: float(f"{float(v):.4g}") for p, v in zip(PARAMS, x, strict=True)}, flush=True)
+            print("   x =", {p[0]: written(v) for p, v in zip(PARAMS, x, strict=True)}, flush=True)
         else:
             step *= 0.98
         step = np.maximum(step, 0.01 * (hi - lo))
-    print("final", {p[0]: float(f"{float(v):.4g}") for p, v in zip(PARAMS, x, strict=True)})
+    print("final", {p[0]: written(v) for p, v in zip(PARAMS, x, strict=True)})
 
 
 if __name__ == "__main__":
