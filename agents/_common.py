@@ -105,6 +105,7 @@ class TrainConfig:
     torch_threads: int = 1  # 1 keeps runs bit-reproducible
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     hyperparams: dict[str, Any] = field(default_factory=dict)
+    curriculum: dict[str, Any] = field(default_factory=dict)  # nms_gym.envs.sb3.AidCurriculum's arguments ({} = none)
 
     def __post_init__(self) -> None:
         _check_env_id(self.env_id)
@@ -118,6 +119,19 @@ class TrainConfig:
             raise ConfigError(
                 f"TrainConfig.policy.net_arch: layer sizes must be >= 1, got {list(self.policy.net_arch)}"
             )
+        if self.curriculum:
+            import inspect
+
+            from nms_gym.envs.sb3 import AidCurriculum
+
+            known = set(inspect.signature(AidCurriculum).parameters) - {"verbose"}
+            unknown = sorted(set(self.curriculum) - known)
+            if unknown:
+                raise ConfigError(f"TrainConfig.curriculum: unknown argument(s) {unknown}; valid: {sorted(known)}")
+            try:
+                AidCurriculum(**self.curriculum)
+            except ValueError as exc:
+                raise ConfigError(f"TrainConfig.curriculum: {exc}") from None
         valid = algo_hyperparameters(self.algo)
         unknown = sorted(set(self.hyperparams) - valid)
         if unknown:

@@ -318,6 +318,12 @@ def _write_bundle(tmp: Path, cfg: TrainConfig, config: str, progress_bar: bool, 
                 cb.evaluations_results = [list(r) for r in resume.evaluations["results"]]
                 cb.evaluations_length = [list(r) for r in resume.evaluations["ep_lengths"]]
             callbacks.append(cb)
+        curriculum = None
+        if cfg.curriculum:
+            from nms_gym.envs.sb3 import AidCurriculum
+
+            curriculum = AidCurriculum(**cfg.curriculum)
+            callbacks.append(curriculum)
         if cfg.checkpoint_freq > 0:
             callbacks.append(CheckpointCallback(max(cfg.checkpoint_freq // cfg.n_envs, 1), str(tmp / "checkpoints"),
                                                 save_vecnormalize=True))  # fmt: skip
@@ -335,6 +341,8 @@ def _write_bundle(tmp: Path, cfg: TrainConfig, config: str, progress_bar: bool, 
             save_normalization(env, tmp / "normalization.json")
         record = {"wall_s": (resume.wall_s if resume else 0.0) + wall, "timesteps": int(model.num_timesteps),
                   "resumed_from": [*resume.resumed_from, done] if resume else []}  # fmt: skip
+        if curriculum is not None:
+            record["curriculum"] = [list(h) for h in curriculum.history]  # (timestep, aid level, success rate)
         (tmp / "training.json").write_text(json.dumps(record, indent=2))
     finally:  # also on errors: no TensorBoard writer or monitor file left open on the temporary folder
         if model is not None and getattr(model, "_logger", None) is not None:

@@ -61,6 +61,48 @@ def bench_simulate_walk(seconds: float) -> dict:
     return {"simulated_s": run.walked_s, "wall_s": wall, "rtf": run.walked_s / wall, "fell": run.fell}
 
 
+def bench_walk_env(steps: int, **kwargs) -> dict:
+    """``nms_gym/Walk-v0`` single env (``gym.make``: TimeLimit, checkers' wrappers and all), the neutral command with
+    small noise (it keeps walking), reset when an episode ends."""
+    import gymnasium as gym
+
+    import nms_gym  # noqa: F401
+
+    env = gym.make("nms_gym/Walk-v0", **kwargs)
+    env.reset(seed=0)
+    n_act = env.action_space.shape[0]
+    base = np.zeros(n_act, dtype=np.float32)
+    base[1::4] = -0.4989  # sigma_s 10.76 in every group: the walker's neutral command
+    acts = (base + np.random.default_rng(0).normal(0.0, 0.02, (steps + 50, n_act))).astype(np.float32)
+    for a in acts[:50]:
+        if any(env.step(a)[2:4]):
+            env.reset()
+    t0 = time.perf_counter()
+    for a in acts[50:]:
+        if any(env.step(a)[2:4]):
+            env.reset()
+    wall = time.perf_counter() - t0
+    return {"kwargs": kwargs, "steps_per_s": steps / wall, "rtf": steps / wall * CONTROL_DT}
+
+
+def bench_walk_vector(n: int, steps: int) -> dict:
+    """``nms_gym/Walk-v0``'s native vector env: env-steps per second at ``n`` sub-envs (the neutral command)."""
+    import gymnasium as gym
+
+    import nms_gym  # noqa: F401
+
+    venv = gym.make_vec("nms_gym/Walk-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    a = np.zeros((n, 4), dtype=np.float32)
+    a[:, 1] = -0.4989
+    venv.step(a)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        venv.step(a)
+    wall = time.perf_counter() - t0
+    return {"n": n, "env_steps_per_s": n * steps / wall}
+
+
 def bench_walker2d(steps: int) -> dict | None:
     try:
         import gymnasium as gym
@@ -128,6 +170,9 @@ def main() -> int:
     R["one_walker_loop"] = bench_loop(1, 10.0 if q else 30.0)
     R["one_walker_simulate_walk"] = bench_simulate_walk(10.0 if q else 30.0)
     R["batched"] = [bench_loop(n, s) for n, s in ((1, 5.0), (64, 1.0 if q else 2.0), (1024, 0.2 if q else 0.5))]
+    R["walk_env"] = bench_walk_env(2000 if q else 10000)
+    R["walk_env_bg"] = bench_walk_env(1000 if q else 5000, upper_controller="bg")
+    R["walk_vector"] = [bench_walk_vector(n, s) for n, s in ((64, 50 if q else 200), (1024, 10 if q else 30))]
     R["walker2d"] = bench_walker2d(5000 if q else 20000)
     R["myolegwalk"] = bench_myosuite(args.myosuite_python, 500 if q else 3000)
     R["loadavg_end"] = loadavg()
@@ -145,8 +190,16 @@ def main() -> int:
     print(
         f"N = 1024 target >= {TARGET_BATCH:.0f} control steps/s: {verdict(big['control_steps_per_s'] >= TARGET_BATCH)}"
     )
+    we = R["walk_env"]
+    print(f"nms_gym/Walk-v0 single env: {we['steps_per_s']:.0f} steps/s, {we['rtf']:.0f}x real time; with "
+          f"upper_controller='bg': {R['walk_env_bg']['steps_per_s']:.0f} steps/s "
+          f"({100 * (we['steps_per_s'] / R['walk_env_bg']['steps_per_s'] - 1):.0f} % more time per step)")  # fmt: skip
+    for b in R["walk_vector"]:
+        print(f"nms_gym/Walk-v0 native vector env, N = {b['n']:5d}: {b['env_steps_per_s']:9.0f} env-steps/s")
     if R["walker2d"]:
         m = R["walker2d"]
+        print(f"nms_gym/Walk-v0 / Walker2d-v5 real-time factor: {we['rtf'] / m['rtf']:.2f} [target >= 1.5: "
+              f"{verdict(we['rtf'] / m['rtf'] >= 1.5)}]")  # fmt: skip
         print(
             f"Walker2d-v5 (MuJoCo {m['mujoco']}): {m['steps_per_s']:.0f} steps/s, {m['rtf']:.0f}x real time; "
             f"nms_gym walker (raw loop) / Walker2d-v5 real-time factor: {one['rtf_per_walker'] / m['rtf']:.2f}"

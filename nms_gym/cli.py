@@ -139,7 +139,7 @@ def cmd_walk(args: argparse.Namespace) -> int:
         extra["command_sweep"] = rows
         paths.append(_write_sweep(rows, out))
     sigma_used = [c.sigma_s for c in exp.commands(run.loop)]
-    doc = {"experiment": {**dataclasses.asdict(exp), "aid": run.loop.body.aid.aid if run.loop.body.aid else 0.0,
+    doc = {"experiment": {**dataclasses.asdict(exp), "aid": run.aid.aid if run.aid else 0.0,
                           "sigma_s_per_cpg": sigma_used},
            "metrics": metrics, **extra}  # fmt: skip
     out.mkdir(parents=True, exist_ok=True)

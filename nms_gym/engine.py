@@ -36,7 +36,7 @@ from .neural.command import N_COMMAND, write_packed
 from .tasks import NUMERICAL_FAILURE, TASKS, Task, map_actions, task_observe, task_step
 from .upper import UPPER_CONTROLLERS, BGController
 
-__all__ = ["MAX_CONTROL_DT", "MAX_SUBSTEPS", "MIN_SUBSTEP", "Engine", "EngineConfig"]
+__all__ = ["MAX_CONTROL_DT", "MAX_SUBSTEPS", "MIN_SUBSTEP", "Engine", "EngineConfig", "RandomPushes"]
 
 MAX_CONTROL_DT = 1.0
 """s, the longest control step: an upper controller acting less often than once a second is not controlling a
@@ -77,6 +77,33 @@ class EngineConfig:
     episode_steps: int | None = None
     upper_controller: str | None = None
     dopamine: float | None = None
+    pushes: RandomPushes | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomPushes:
+    """Random horizontal pushes on the trunk, a perturbation of any task on a free body.
+
+    Each row's pushes come at intervals drawn uniformly from [0.5, 1.5] × ``interval_s`` (the first one interval
+    after the reset), forward or backward with equal probability, each an impulse of ``force_n`` × ``duration_s``
+    applied at the integrator substep nearest its time (:meth:`nms_gym.body.Gait2de.apply_impulse`). A row's pushes
+    are drawn from a generator seeded, at its reset, from the row's own generator.
+
+    Attributes:
+        force_n: the push force (N), > 0. interval_s: the mean time between pushes (s), > 0. duration_s: how long
+            the force would act (s), > 0 (only the impulse counts).
+    """
+
+    force_n: float
+    interval_s: float
+    duration_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name, label in (("force_n", "push_force_n"), ("interval_s", "push_interval_s"),
+                            ("duration_s", "push_duration_s")):  # fmt: skip
+            v = getattr(self, name)
+            if not (_is_number(v) and v > 0):
+                raise ValueError(f"{label}: expected a positive finite number, got {v!r}")
 
 
 @nb.njit(cache=True)
@@ -100,13 +127,20 @@ def _commands_in(action, clipped, agent_command, command, group_of_cpg, low, hal
 
 @nb.njit(cache=True)
 def _after_loop(ks, st, action, prev_action, steps, terms, code, obs):
-    """``code`` = NUMERICAL_FAILURE where the loop failed, else 0; the task's step kernel (which adds its own codes);
-    ``prev_action = action``; the observations into ``obs``."""
+    """``code`` = NUMERICAL_FAILURE where the loop failed, else 0; the task's step kernel (the reward terms and its own
+    codes); the reward, the terms' sum, into the last column of ``terms``; ``prev_action = action``; the observations
+    into ``obs``."""
     status = st.status
     n = status.shape[0]
     for i in range(n):
         code[i] = NUMERICAL_FAILURE if status[i] > 0 else 0
     task_step(ks, st, action, prev_action, steps, terms, code)
+    nt = terms.shape[1] - 1
+    for i in range(n):  # the reward: the terms' plain sum, in their order (the kernels write the terms only)
+        total = terms[i, 0]
+        for j in range(1, nt):
+            total += terms[i, j]
+        terms[i, nt] = total
     for i in range(n):
         for k in range(action.shape[1]):
             prev_action[i, k] = action[i, k]
@@ -116,6 +150,21 @@ def _after_loop(ks, st, action, prev_action, steps, terms, code, obs):
 def _raise_non_finite(action: np.ndarray) -> None:
     bad = np.argwhere(~np.isfinite(action))
     raise ValueError(f"action: non-finite values at {bad.tolist()} (expected finite numbers in [-1, 1])")
+
+
+def _aid_levels(aid: Any, k: int) -> np.ndarray:
+    """``aid`` (a number or ``k`` numbers) as ``k`` levels in [0, 1], or a ValueError naming ``aid``."""
+    if isinstance(aid, bool) or (isinstance(aid, np.ndarray) and aid.dtype == np.bool_):
+        raise ValueError(f"aid: expected a level in [0, 1] (or one per row), got {aid!r}")
+    try:
+        a = np.asarray(aid, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"aid: expected a level in [0, 1] (or one per row), got {aid!r}") from None
+    if a.ndim == 0:
+        a = np.full(k, float(a))
+    if a.shape != (k,) or not np.all(np.isfinite(a)) or np.any(a < 0.0) or np.any(a > 1.0):
+        raise ValueError(f"aid: expected a level in [0, 1] or {k} of them, got {aid!r}")
+    return a
 
 
 class Engine:
@@ -210,6 +259,16 @@ class Engine:
         self._cmap_arrays = (cmap.group_of_cpg, cmap.low, cmap.half_range)
         for imp in self.impairments:  # allocate their per-env state; every row is re-drawn at its reset
             imp.reset(np.random.default_rng(0), n)
+        if cfg.pushes is not None and not isinstance(cfg.pushes, RandomPushes):
+            raise ValueError(f"pushes: expected RandomPushes or None, got {type(cfg.pushes).__name__}")
+        if cfg.pushes is not None and self.loop.body.fixed_trunk is not None:
+            raise ValueError(f"push_force_n: task {cfg.task!r} holds the trunk; pushes need a free body")
+        self._push_rngs: list[np.random.Generator | None] = [None] * n  # each row's random-push generator
+        self._push_next = np.full(n, np.inf)  # each row's next random push (s of its episode)
+        self._push_sign = np.zeros(n)  # its direction
+        self._scheduled: list[list[tuple[float, float]]] = [[] for _ in range(n)]  # (time s, impulse N s), sorted
+        self._any_push = False
+        self._aid_next = np.full(n, np.nan)  # aid levels of the rows' next episodes (NaN: as now; set_next_aid)
 
     def _upper_controller(self, task_cls: type[Task], params: Any) -> BGController | None:
         cfg = self.cfg
@@ -232,14 +291,32 @@ class Engine:
         return len(self.upper.action_fields) if self.upper is not None else self.task.command.action_dim
 
     # ------------------------------------------------------------------------------------------------------------
-    def reset_rows(self, rows: np.ndarray, rngs: list[np.random.Generator]) -> None:
-        """Start new episodes in ``rows``, drawing all their randomness from ``rngs`` (one per row)."""
+    def reset_rows(self, rows: np.ndarray, rngs: list[np.random.Generator], aid: Any = None) -> None:
+        """Start new episodes in ``rows``, drawing all their randomness from ``rngs`` (one per row).
+
+        Args:
+            aid: the equilibrium aid's level of the new episodes, in [0, 1]: one number, or one per row; None = the
+                rows' levels as they were (at first the task's ``aid``). Only tasks on a network with an aid.
+        """
         rows = np.asarray(rows, dtype=np.int64)
         mask = np.zeros(self.n, dtype=bool)
         mask[rows] = True
+        levels = self.task.aid_levels()
+        if aid is not None:
+            if levels is None:
+                raise ValueError(f"aid: task {self.cfg.task!r} runs on a network without an equilibrium aid")
+            levels[rows] = _aid_levels(aid, len(rows))
+            self._aid_next[rows] = np.nan
+        elif levels is not None:  # a level set for the next episodes (set_next_aid)
+            nxt = self._aid_next[rows]
+            levels[rows] = np.where(np.isnan(nxt), levels[rows], nxt)
+            self._aid_next[rows] = np.nan
+        if levels is not None:
+            self.mods.aid_gain[rows] = levels[rows]
         st = self.state
         self.loop.reset_rows(st, mask)
         self.task.reset_rows(rows, rngs, st)
+        self._reset_pushes(rows, rngs)
         self.loop.settle_rows(st, rows)  # muscles isometric at the (perturbed) initial posture, delay line filled
         self.agent_command[rows] = self._neutral_agent_command
         self.command[rows] = self.loop.neutral
@@ -264,6 +341,15 @@ class Engine:
             self.upper.observe(obs[:, self._n_task_obs :])
         self.obs = obs
 
+    def set_next_aid(self, rows: np.ndarray, aid: Any) -> None:
+        """The aid's level (in [0, 1], one or one per row) of ``rows``' next episodes, from their next reset on (a
+        curriculum's level; episodes in progress keep theirs)."""
+        levels = self.task.aid_levels()
+        if levels is None:
+            raise ValueError(f"aid: task {self.cfg.task!r} runs on a network without an equilibrium aid")
+        rows = np.asarray(rows, dtype=np.int64)
+        self._aid_next[rows] = _aid_levels(aid, len(rows))
+
     def advance(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
         """Advance all rows one control step. Returns (reward terms, reward, termination codes): the engine's
         buffers, overwritten by the next step (copy what you keep). A row has ended when its code is non-zero
@@ -283,17 +369,102 @@ class Engine:
             _raise_non_finite(action)
         else:
             task_action = self._action
+        return self._advance(task_action)
+
+    def advance_command(self, command: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+        """:meth:`advance` with every CPG's physical command given directly (n, n_cpg, N_COMMAND), held for the step,
+        instead of an action: a study's constant command (e.g. :func:`nms_gym.walking.simulate_walk`), bit for bit
+        the command it names. The task sees the neutral action (its smoothness term is then 0); impairments still
+        act on the command. Not with an upper controller."""
+        if self.upper is not None:
+            raise ValueError("command: a physical command bypasses the upper controller; use advance(action)")
+        command = np.asarray(command, dtype=np.float64)
+        if command.shape != self.command.shape:
+            raise ValueError(f"command: expected shape {self.command.shape}, got {command.shape}")
+        if not np.all(np.isfinite(command)):
+            raise ValueError("command: non-finite values")
+        self.command[:] = command
+        cmap = self.task.command
+        first = [int(np.flatnonzero(cmap.group_of_cpg == g)[0]) for g in range(cmap.n_groups)]
+        self.agent_command[:] = command[:, first, :].reshape(self.n, -1)
+        self.steps += 1
+        if not self._impaired:
+            self.loop.write_commands(self.cmd, self.command)
+        self._action[:] = self.prev_action
+        return self._advance(self._action)
+
+    def schedule_push(self, row: int, time_s: float, impulse_n_s: float) -> None:
+        """A push on ``row``'s trunk at ``time_s`` (s of its current episode): an impulse of ``impulse_n_s`` (N s, +
+        forward) at the substep nearest that time (:meth:`nms_gym.body.Gait2de.apply_impulse`); cleared at the row's
+        reset."""
+        if self.loop.body.fixed_trunk is not None:
+            raise ValueError(f"push: task {self.cfg.task!r} holds the trunk; pushes need a free body")
+        if not (_is_number(time_s) and _is_number(impulse_n_s)):
+            raise ValueError(f"push: expected a finite time (s) and impulse (N s), got {time_s!r}, {impulse_n_s!r}")
+        self._scheduled[row].append((float(time_s), float(impulse_n_s)))
+        self._scheduled[row].sort()
+        self._any_push = True
+
+    def _reset_pushes(self, rows: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        for i, rng in zip(rows, rngs, strict=True):
+            self._scheduled[i] = []
+            if self.cfg.pushes is not None:  # (drawn after the task's draws: without pushes no draw is added)
+                self._push_rngs[i] = np.random.default_rng(int(rng.integers(2**63)))
+                self._draw_push(i, 0.0)
+        self._any_push = self.cfg.pushes is not None or any(self._scheduled)
+
+    def _draw_push(self, i: int, after: float) -> None:
+        g = self._push_rngs[i]
+        self._push_next[i] = after + self.cfg.pushes.interval_s * g.uniform(0.5, 1.5)
+        self._push_sign[i] = 1.0 if g.uniform() < 0.5 else -1.0
+
+    def _push_events(self) -> list[tuple[int, int, float]]:
+        """The pushes within the coming control step: (substep, row, impulse), in order."""
+        h = self.loop.h
+        dt = self.cfg.control_dt
+        t = self.state.t
+        events = []
+        rand = self.cfg.pushes
+        for i in range(self.n):
+            end = t[i] + dt - 1e-12
+            sched = self._scheduled[i]
+            while sched and sched[0][0] < end:
+                tp, imp = sched.pop(0)
+                events.append((min(self.nsub, max(0, round((tp - t[i]) / h))), i, imp))
+            while rand is not None and self._push_next[i] < end:
+                tp = self._push_next[i]
+                events.append((min(self.nsub, max(0, round((tp - t[i]) / h))), i,
+                               self._push_sign[i] * rand.force_n * rand.duration_s))  # fmt: skip
+                self._draw_push(i, tp)
+        events.sort()
+        return events
+
+    def _advance(self, task_action: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+        """The loop's control step (split at the substeps of pushes), then the task's kernels."""
         self._max_steps += 1
         if self._max_steps > self.task.step_capacity:
             self.task.before_step(self._max_steps)
         st = self.state
-        if impaired:
+        if self._impaired:
             self.mods.reset()
             activity = self.task.activity()
             for imp in self.impairments:  # shapes fixed at construction, every row reset: the checks hold
                 imp.apply_unchecked(st.t, self.command, self.mods, activity)
             self.loop.write_commands(self.cmd, self.command)
-        self.loop.advance(st, self.cmd, self.mods, self.nsub)
+        events = self._push_events() if self._any_push else ()
+        if not events:
+            self.loop.advance(st, self.cmd, self.mods, self.nsub)
+        else:  # advance to each push's substep, push, go on (a split advance is bit for bit the whole one)
+            done = 0
+            failed = np.zeros(self.n, dtype=np.int64)
+            for k, row, impulse in events:
+                if k > done:
+                    self.loop.advance(st, self.cmd, self.mods, k - done)
+                    failed = np.maximum(failed, np.where(st.status > 0, st.status + done, 0))
+                    done = k
+                self.loop.body.apply_impulse(st.y[row, : layout.NSTATES], impulse)
+            self.loop.advance(st, self.cmd, self.mods, self.nsub - done)
+            st.status[:] = np.where(failed > 0, failed, np.where(st.status > 0, st.status + done, 0))
         self.obs = np.empty(self._obs_shape, dtype=np.float32)  # a fresh array per step: callers keep views
         if self.task.upper_inputs:
             self.task.take_upper_outputs(self.upper.outputs())
@@ -369,6 +540,8 @@ class Engine:
         out: dict[str, Any] = {"termination": self.reasons[code] if code else "time_limit"}
         if code == NUMERICAL_FAILURE:
             out["failure"] = f"non-finite state at t = {self.state.t[row]:.4f} s (integrator diverged)"
+        elif code and hasattr(self.task, "failure_message") and out["termination"] == "muscle_domain_exit":
+            out["failure"] = self.task.failure_message(row, self.state)
         out.update({f"clinical_{k}": v for k, v in self.task.episode_metrics(row, int(self.steps[row])).items()})
         return out
 

@@ -61,10 +61,14 @@ Malformed input raises ``ValueError`` naming the field; an undefined metric is N
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
+import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
+from importlib import resources
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -88,6 +92,7 @@ __all__ = [
     "detect_events",
     "detect_foot_events",
     "gait_metrics",
+    "gait_reference",
     "normalise_cycles",
     "reference_curves",
 ]
@@ -674,3 +679,12 @@ def gait_metrics(
         for name, r in ref.items():
             values[f"corr_{name}"] = _pearson(curves[name].mean(axis=0), r)
     return GaitMetrics(**values)
+
+
+@functools.cache
+def gait_reference() -> dict[str, np.ndarray]:
+    """result21's mean joint curves over the gait cycle (``nms_gym/gait_reference.toml``; rad): the ``corr_*``
+    reference of the walking metrics."""
+    with resources.as_file(resources.files("nms_gym") / "gait_reference.toml") as path:
+        raw = tomllib.loads(Path(path).read_text())
+    return {k: np.array(raw[k], dtype=np.float64) for k in ("hip", "knee", "ankle")}

@@ -21,21 +21,18 @@ compressed to one instant.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
-import tomllib
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from .body import layout
-from .body.aid import aid_work
-from .gait import GaitEvents, GaitRecording, detect_events, gait_metrics
+from .body.aid import AidParams, aid_work
+from .gait import GaitEvents, GaitRecording, detect_events, gait_metrics, gait_reference
 from .loop import ClosedLoop, LoopConfig
-from .loop.modifiers import LoopModifiers
 from .neural import MLRCommand
+from .neural.command import COMMAND
 
 __all__ = [
     "FALL_HIP_HEIGHT_M",
@@ -157,39 +154,49 @@ class WalkRun:
     loop: ClosedLoop
 
     @property
+    def aid(self) -> AidParams | None:
+        """The equilibrium aid as it acted: the network's ``[aid]`` table at the run's level (None without one). (The
+        engine's loop holds the table at level 1 and scales it by the level: ``loop.body.aid`` is not the run's.)"""
+        return self.experiment.config().aid
+
+    @property
     def settled(self) -> np.ndarray:
         """(K,) bool: the samples from ``experiment.settle_s`` on, the ones the metrics measure (a run that ended
         before ``settle_s``: its last sample)."""
         return self.t >= min(self.experiment.settle_s, self.t[-1])
 
 
-def _fall_reason(x: np.ndarray, stick: np.ndarray) -> str:
-    if x[1] < FALL_HIP_HEIGHT_M:
-        return f"hip height {x[1]:.4f} m < {FALL_HIP_HEIGHT_M} m"
-    for name in _NON_FOOT_POINTS:
-        k = layout.STICK_NAMES.index(name)
-        if stick[2 * k + 1] <= _GROUND_MARGIN_M:
-            return f"{name} on the ground (y = {stick[2 * k + 1]:.3f} m)"
-    return ""
+def _engine(exp: WalkExperiment, cfg: LoopConfig):
+    """The engine of one walk: the walking task on ``exp``'s network at its aid level, stepped every ``sample_dt``."""
+    from .engine import Engine, EngineConfig
+
+    level = exp.aid if exp.aid is not None else (0.0 if cfg.aid is None else cfg.aid.aid)
+    if cfg.aid is None and level > 0:  # (config() has said so already)
+        raise ValueError(f"WalkExperiment.aid: the network {exp.network!r} has no [aid] table to scale")
+    return Engine(1, EngineConfig("walk", exp.sample_dt, task_params={"network": exp.network, "aid": float(level)},
+                                  episode_steps=round(exp.duration_s / exp.sample_dt)))  # fmt: skip
 
 
 def simulate_walk(exp: WalkExperiment) -> WalkRun:
-    """Run ``exp`` until its duration or a fall (module docstring)."""
-    loop = ClosedLoop(exp.config())
+    """Run ``exp`` until its duration or a fall (module docstring): the walking task (:mod:`nms_gym.tasks.walk`) on the
+    engine, one step per ``sample_dt``, under ``exp``'s constant command, its pushes scheduled on the engine. A fall is
+    the task's termination (:data:`nms_gym.tasks.walk.TERMINATIONS`, its physical event), or a diverged state."""
+    cfg = exp.config()
+    eng = _engine(exp, cfg)
+    loop = eng.loop
     h = loop.h
     nsub = round(exp.sample_dt / h)
     if nsub < 1 or abs(nsub * h - exp.sample_dt) > 1e-12:
         raise ValueError(f"WalkExperiment.sample_dt: expected a multiple of the substep {h} s, got {exp.sample_dt}")
     nsamp = round(exp.duration_s / exp.sample_dt)
-    cmds = [c.pack() for c in exp.commands(loop)]
-    cmd = np.zeros((1, loop.n_cpg, max(len(c) for c in cmds)))
-    for i, c in enumerate(cmds):
-        cmd[0, i, : len(c)] = c
-    mods = LoopModifiers.neutral(1)
-    st = loop.initial_state(1)
-    loop.advance(st, cmd, mods, 0)
-    mass = loop.body.params.body_mass
-    pushes = sorted(exp.pushes)
+    eng.reset_rows(np.array([0]), [np.random.default_rng(0)])  # (the walking task draws nothing at aid noise 0)
+    command = np.array([[[getattr(c, f.mlr_field) for f in COMMAND] for c in exp.commands(loop)]])
+    st = eng.state
+    eng.command[:] = command  # the outputs at t = 0 under this command
+    loop.write_commands(eng.cmd, command)
+    loop.refresh_outputs(st, np.array([0]), eng.cmd, eng.mods)
+    for t_push, force, dur in sorted(exp.pushes):
+        eng.schedule_push(0, t_push, force * dur)
     t = np.empty(nsamp + 1)
     x = np.empty((nsamp + 1, layout.NSTATES))
     u = np.empty((nsamp + 1, layout.NMUS))
@@ -198,29 +205,19 @@ def simulate_walk(exp: WalkExperiment) -> WalkRun:
     reason = ""
     k = 0
     for k in range(1, nsamp + 1):
-        t_now = float(st.t[0])
-        done = 0
-        while pushes and pushes[0][0] < t_now + exp.sample_dt - 1e-12:  # a push within this sample: at its substep
-            t_push, force, dur = pushes.pop(0)
-            upto = min(nsub, max(done, round((t_push - t_now) / h)))
-            loop.advance(st, cmd, mods, upto - done)
-            done = upto
-            st.y[0, layout.QDOT.start] += force * dur / mass
-        loop.advance(st, cmd, mods, nsub - done)
-        if st.status[0]:
-            reason = f"diverged (non-finite state near t = {float(st.t[0]):.3f} s)"
+        _, _, code = eng.advance_command(command)
+        c = int(code[0])
+        if c and eng.reasons[c] in ("numerical_failure", "muscle_domain_exit"):  # no state to record
+            end = eng.end_info(0)
+            reason = f"{end['termination']}: {end['failure']}"
             k -= 1
             break
         t[k], x[k], u[k], layers[k] = st.t[0], st.y[0, : layout.NSTATES], st.u[0], st.layers[0]
-        if np.any(x[k, layout.LCE] <= 0.0):  # finite but outside the muscle model's domain: the run cannot go on
-            bad = layout.MUSCLE_NAMES[int(np.argmin(x[k, layout.LCE]))]
-            reason = f"left the muscle model's domain (CE length of {bad} <= 0 near t = {t[k]:.3f} s)"
-            k -= 1
+        if c:
+            v_est = eng.task.kernel_state.v_est[0]
+            reason = (f"{eng.reasons[c]} at t = {t[k]:.3f} s (trunk pitch {np.degrees(x[k, 2]):.1f} deg, hip height "
+                      f"{x[k, 1]:.3f} m, speed estimate {v_est:.2f} m/s)")  # fmt: skip
             break
-        if x[k, 1] < FALL_HIP_HEIGHT_M + 0.25:  # only then can a point be near the ground: evaluate the stick figure
-            reason = _fall_reason(x[k], loop.body.dynamics(x[k], u[k]).stick)
-            if reason:
-                break
     n = k + 1
     out = loop.body.dynamics(x[:n], u[:n])
     return WalkRun(
@@ -229,20 +226,12 @@ def simulate_walk(exp: WalkExperiment) -> WalkRun:
     )  # fmt: skip
 
 
-@functools.cache
-def gait_reference() -> dict[str, np.ndarray]:
-    """result21's mean joint curves over the gait cycle (``nms_gym/gait_reference.toml``; rad)."""
-    with resources.as_file(resources.files("nms_gym") / "gait_reference.toml") as path:
-        raw = tomllib.loads(Path(path).read_text())
-    return {k: np.array(raw[k], dtype=np.float64) for k in ("hip", "knee", "ankle")}
-
-
 def walk_metrics(run: WalkRun) -> dict[str, float]:
     """The gait metrics of a walk (:data:`WALK_METRIC_NAMES`; NaN where undefined, e.g. fewer than the strides
     :mod:`nms_gym.gait` needs after ``settle_s``)."""
     keep = run.settled
     values: dict[str, float] = dict.fromkeys(WALK_METRIC_NAMES, math.nan)
-    aid = run.loop.body.aid
+    aid = run.aid
     values.update(walked_s=run.walked_s, fell=float(run.fell), aid_level=0.0 if aid is None else aid.aid)
     if aid is None or aid.aid == 0:
         values["aid_work_j_per_stride"] = values["aid_positive_work_j_per_stride"] = 0.0
@@ -282,7 +271,7 @@ def walks(run: WalkRun, metrics: dict[str, float] | None = None) -> bool:
     speed = m["speed_m_s"]
     if run.fell or not (m["n_strides"] >= need and math.isfinite(speed) and speed >= MIN_WALK_SPEED_M_S):
         return False
-    aid = run.loop.body.aid
+    aid = run.aid
     if aid is None or aid.aid == 0.0 or aid.height_stiffness == 0.0:  # no harness that could carry the body
         return True
     return float(run.x[run.settled, 1].mean()) >= aid.height_ref

@@ -27,7 +27,7 @@ class PendulumHandle(NamedTuple):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _pendulum(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl, full):
+def _pendulum(X, U, MM, has_M, AG, P, OUT, JD, want_jd, WS, BAD, nl, full):  # (no aid: AG unused)
     for b in range(nl):
         BAD[b] = X[0, b] * 0.0 + X[1, b] * 0.0
         OUT[NX, b] = P[0] * U[0, b]  # "muscle forces"

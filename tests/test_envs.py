@@ -219,18 +219,28 @@ def test_rgb_array_render():
 @pytest.mark.slow
 @pytest.mark.parametrize("env_id", IDS)
 def test_extreme_random_actions_stay_finite(env_id):
-    """10^5 env steps per id (100 envs x 1000 steps) of random ±1 corner actions."""
+    """10^5 env steps per id (100 envs x 1000 steps) of random ±1 corner actions: no numerical failure, finite
+    observations, rewards and info values. (A walker falls under such commands: its episodes end by their physical
+    events and the sub-envs autoreset.)"""
     n = 100
     venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
     venv.reset(seed=0)
     rng = np.random.default_rng(0)
     shape = (n, *venv.single_action_space.shape)
+    own = venv.unwrapped.engine.task.terminations
+    falls = 0
     for _ in range(1000):
         a = rng.choice([-1.0, 1.0], size=shape).astype(np.float32)
         obs, rew, term, _trunc, info = venv.step(a)
-        assert not term.any(), info.get("final_info")
+        if term.any():
+            reasons = set(info["termination"][term])
+            assert own and reasons <= set(own), info.get("failure")
+            falls += int(term.sum())
         assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
-        assert np.all(np.isfinite(info["hip_angle"]))
+        for k, v in info.items():
+            if isinstance(v, np.ndarray) and v.dtype.kind == "f":
+                assert np.all(np.isfinite(v)) or k.startswith(("clinical_", "failure")), k
+    assert falls == 0 or own
 
 
 def _hip_traces(cls, impairments, action, n=3, steps=3000, seed=11):

@@ -19,7 +19,8 @@ IDS = list(nms_gym.ENV_VARIANTS)
 @pytest.mark.parametrize("env_id", IDS)
 def test_fuzz_random_corner_and_out_of_box_actions(env_id):
     """64 envs x 600 steps per id through the native vector env: random, corner (+-1), out-of-box (+-3, +-1e3) and
-    switching actions, with autoresets (100-step episodes): observations and rewards stay finite, nothing fails."""
+    switching actions, with autoresets (100-step episodes): observations and rewards stay finite, nothing fails
+    numerically (a walker falls under such commands: its episodes end by the task's own terminations)."""
     import gymnasium as gym
 
     n = 64
@@ -40,7 +41,9 @@ def test_fuzz_random_corner_and_out_of_box_actions(env_id):
         else:
             a = rng.normal(0, 2, (n, d))
         obs, rew, term, _, info = venv.step(a.astype(np.float32))
-        assert not term.any(), info.get("failure")
+        if term.any():
+            own = venv.unwrapped.engine.task.terminations
+            assert own and set(info["termination"][term]) <= set(own), info.get("failure")
         assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
         assert np.all(obs >= venv.single_observation_space.low) and np.all(obs <= venv.single_observation_space.high)
 

@@ -10,7 +10,7 @@ from gymnasium.utils.env_checker import data_equivalence
 from gymnasium.vector import AutoresetMode
 
 import nms_gym  # noqa: F401
-from nms_gym.envs import DBSVectorEnv, HipSwingV1VectorEnv
+from nms_gym.envs import DBSVectorEnv, HipSwingV1VectorEnv, WalkVectorEnv
 
 N, STEPS, LIMIT = 3, 95, 40  # 95 steps of 40-step episodes: two autoresets per sub-env
 
@@ -49,6 +49,8 @@ CASES = {
     "PD-severe-v1": ("nms_gym/HipSwing-PD-severe-v1", {}),
     "v1-basal-ganglia": ("nms_gym/HipSwing-v1", {"upper_controller": "bg", "dopamine": 0.2}),  # per-env BG noise
     "DBS-v0": ("nms_gym/DBS-v0", {}),  # stimulation re-timed per env at its reset
+    "Walk-v0-pushed": ("nms_gym/Walk-v0", {"push_force_n": 200.0, "push_interval_s": 0.3}),  # split control steps
+    "Walk-v0-per-leg-aid": ("nms_gym/Walk-v0", {"command_mode": "per_leg", "aid": 0.2}),  # falls: terminations
 }
 
 
@@ -57,7 +59,7 @@ CASES = {
 def test_native_equals_sync_vector_env_bit_for_bit(case, mode):
     env_id, kwargs = CASES[case]
     native, sync = _pair(env_id, mode, **kwargs)
-    assert isinstance(native.unwrapped, HipSwingV1VectorEnv | DBSVectorEnv)
+    assert isinstance(native.unwrapped, HipSwingV1VectorEnv | DBSVectorEnv | WalkVectorEnv)
     assert native.autoreset_mode == mode == native.metadata["autoreset_mode"]
     out_n, out_s = native.reset(seed=7), sync.reset(seed=7)
     _assert_same(out_n, out_s, "reset")

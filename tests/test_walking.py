@@ -260,7 +260,9 @@ def test_without_aid_the_walker_falls_and_the_fall_is_reported():
     assert run.fell
     assert run.walked_s < 20.0
     reason = run.fall_reason
-    assert reason.startswith(("hip height", "diverged", "left the muscle")) or "on the ground" in reason
+    # named by its physical event (before the engine's fall check it read "left the muscle model's domain (CE length
+    # of R_Hamstrings <= 0)", the consequence): the trunk tips back past 0.5 rad within half a second
+    assert reason.startswith("trunk_toppled_backward at t = 0.4"), reason
     m = walk_metrics(run)
     assert m["fell"] == 1.0 and m["walked_s"] == run.walked_s and m["aid_level"] == 0.0
 

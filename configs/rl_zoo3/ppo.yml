@@ -32,3 +32,7 @@ nms_gym/DBS-v0:                   # the settings of configs/agents/ppo_dbs.toml
   <<: *hip_swing
   n_timesteps: !!float 3e5
   policy_kwargs: "dict(log_std_init=-0.5, net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh)"
+nms_gym/Walk-v0:                  # the settings of configs/agents/ppo_walk.toml (without its aid curriculum)
+  <<: *hip_swing
+  n_timesteps: !!float 4e5
+  policy_kwargs: "dict(log_std_init=-1.5, net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh)"

@@ -10,7 +10,8 @@ differs only in its parameters (a held trunk, no ground contact) is the same mod
 The contract, for a block of ``nl`` states stored as the columns ("lanes") of 2-D arrays (rows = entries):
 
 * state ``X`` (``nx`` rows, the body's first; the caller may append rows of its own below them), excitations
-  ``U`` (``nu`` rows), loads ``MM`` (read only when ``has_M``), outputs ``OUT`` (``nout`` rows; the first ``nx``
+  ``U`` (``nu`` rows), loads ``MM`` (read only when ``has_M``), ``AG`` (one row: each lane's gain on the body's
+  external aid, 1 = as packed; a model without one ignores it), outputs ``OUT`` (``nout`` rows; the first ``nx``
   are dx/dt, rows ``o_force .. o_force + nu - 1`` the actuator forces), ``JD`` (``njd`` rows of Jacobian data for the
   integrator's W), ``WS`` (``nwork`` work rows), ``BAD`` (one row: 0 where the lane's inputs are finite, NaN where
   not);
@@ -52,7 +53,7 @@ class BodyKernels(NamedTuple):
     o_force: int  # first output row of the actuator forces
     njd: int  # rows of the Jacobian data an evaluation gives the W solve
     nwork: int  # work rows
-    eval_lanes: Callable[..., Any]  # (X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl, full) -> None
+    eval_lanes: Callable[..., Any]  # (X, U, MM, has_M, AG, P, OUT, JD, want_jd, WS, BAD, nl, full) -> None
     eval_lane1: Callable[..., Any]  # the same, called with nl = 1 (scalar code)
     ros2_stage: Callable[..., Any]  # (stage, Y, F, K1, Y2, R, JD, P, h, nl, ny, ACC) -> None
 
@@ -107,12 +108,12 @@ def body_borrowed(handle):  # pragma: no cover
     raise NotImplementedError("body_borrowed is callable from compiled code only")
 
 
-def body_eval(handle, X, U, MM, has_M, OUT, JD, want_jd, WS, BAD, nl, full):  # pragma: no cover
+def body_eval(handle, X, U, MM, has_M, AG, OUT, JD, want_jd, WS, BAD, nl, full):  # pragma: no cover
     """The model at lanes ``0 .. nl-1`` (vectorised); see the module docstring."""
     raise NotImplementedError("body_eval is callable from compiled code only")
 
 
-def body_eval1(handle, X, U, MM, has_M, OUT, JD, want_jd, WS, BAD, full):  # pragma: no cover
+def body_eval1(handle, X, U, MM, has_M, AG, OUT, JD, want_jd, WS, BAD, full):  # pragma: no cover
     """The model at lane 0 only (scalar code, bit-identical to :func:`body_eval`)."""
     raise NotImplementedError("body_eval1 is callable from compiled code only")
 
@@ -151,27 +152,27 @@ def _ov_body_borrowed(handle):
 
 
 @overload(body_eval)
-def _ov_body_eval(handle, X, U, MM, has_M, OUT, JD, want_jd, WS, BAD, nl, full):
+def _ov_body_eval(handle, X, U, MM, has_M, AG, OUT, JD, want_jd, WS, BAD, nl, full):
     k = _kernels_of(handle)
     if k is None:
         return None
     fn = k.eval_lanes
 
-    def impl(handle, X, U, MM, has_M, OUT, JD, want_jd, WS, BAD, nl, full):
-        fn(X, U, MM, has_M, handle.P, OUT, JD, want_jd, WS, BAD, nl, full)
+    def impl(handle, X, U, MM, has_M, AG, OUT, JD, want_jd, WS, BAD, nl, full):
+        fn(X, U, MM, has_M, AG, handle.P, OUT, JD, want_jd, WS, BAD, nl, full)
 
     return impl
 
 
 @overload(body_eval1)
-def _ov_body_eval1(handle, X, U, MM, has_M, OUT, JD, want_jd, WS, BAD, full):
+def _ov_body_eval1(handle, X, U, MM, has_M, AG, OUT, JD, want_jd, WS, BAD, full):
     k = _kernels_of(handle)
     if k is None:
         return None
     fn = k.eval_lane1
 
-    def impl(handle, X, U, MM, has_M, OUT, JD, want_jd, WS, BAD, full):
-        fn(X, U, MM, has_M, handle.P, OUT, JD, want_jd, WS, BAD, 1, full)
+    def impl(handle, X, U, MM, has_M, AG, OUT, JD, want_jd, WS, BAD, full):
+        fn(X, U, MM, has_M, AG, handle.P, OUT, JD, want_jd, WS, BAD, 1, full)
 
     return impl
 

@@ -441,11 +441,12 @@ def _add_point_force(p, pdofs, pndof, WS, nl):
 
 
 @nb.njit(**_STAGE)
-def _generalised_forces_lanes(MM, has_M, P, OUT, WS, nl):
+def _generalised_forces_lanes(MM, has_M, AG, P, OUT, WS, nl):
     """Q = Σ_i J_iᵀ(−m_i g ŷ − m_i Jdot_i qdot) + Σ_p J_pᵀ F_p + J_trunkᵀ (M1, M2) + (0, 0, M3, joint moments)
     + Q_aid, F_p the contact forces (:func:`~nms_gym.body.physics.contact_point_force`), Q_aid the equilibrium aid's
-    generalised forces (:func:`~nms_gym.body.aid.aid_trunk_loads`, free trunk with a non-zero aid level only); and
-    the GRF output (heel and toe points only, Mz about the origin)."""
+    generalised forces (:func:`~nms_gym.body.aid.aid_trunk_loads`, free trunk with a non-zero aid level only),
+    multiplied by each lane's aid gain ``AG[b]`` (1 = the packed level as it is); and the GRF output (heel and toe
+    points only, Mz about the origin)."""
     fixed = P[S_FIXED] != 0.0
     pdofs = PT_DOFS_H if fixed else PT_DOFS
     pndof = PT_NDOF_H if fixed else PT_NDOF
@@ -504,9 +505,10 @@ def _generalised_forces_lanes(MM, has_M, P, OUT, WS, nl):
             b = lane(b0)
             fx, fy, mz = aid_trunk_loads(WS[W_Q + 1, b], WS[W_Q + 2, b], WS[W_QD, b], WS[W_QD + 1, b], WS[W_QD + 2, b],
                                          P, S_AID)  # fmt: skip
-            WS[W_GQ, b] += fx
-            WS[W_GQ + 1, b] += fy
-            WS[W_GQ + 2, b] += mz
+            gain = AG[b]
+            WS[W_GQ, b] += fx * gain
+            WS[W_GQ + 1, b] += fy * gain
+            WS[W_GQ + 2, b] += mz * gain
     for j in range(NJOINTS):
         for b0 in range(nl):
             b = lane(b0)
@@ -643,11 +645,12 @@ def _solve_accelerations_lanes(P, OUT, WS, nl):
 
 
 @nb.njit(**_STAGE)
-def _dyn_lanes_impl(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl, full):
+def _dyn_lanes_impl(X, U, MM, has_M, AG, P, OUT, JD, want_jd, WS, BAD, nl, full):
     """gait2de at the ``nl`` states in columns ``0 .. nl-1`` ("lanes") of the blocks: X (≥50, ·) states,
-    U (16, ·) excitations, MM (9, ·) loads (read only if ``has_M``), OUT (NOUT, ·) outputs, JD (NJD, ·) the data of
-    the integrator's W (if ``want_jd``; layout ``JD_*``), WS (NWORK, ·) work block, BAD (·): 0 where the lane's
-    inputs are finite, NaN where not (the lane's outputs are then meaningless). ``full`` False: only the muscle
+    U (16, ·) excitations, MM (9, ·) loads (read only if ``has_M``), AG (·) each lane's gain on the equilibrium
+    aid's generalised forces (1: the packed aid level as it is; 0: no aid), OUT (NOUT, ·) outputs, JD (NJD, ·) the
+    data of the integrator's W (if ``want_jd``; layout ``JD_*``), WS (NWORK, ·) work block, BAD (·): 0 where the
+    lane's inputs are finite, NaN where not (the lane's outputs are then meaningless). ``full`` False: only the muscle
     outputs (SEE forces, CE velocities, activation rates) and the joint moments are written (the rest of OUT is left
     as it was).
 
@@ -665,7 +668,7 @@ def _dyn_lanes_impl(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl, full):
     if not full:  # the muscle outputs only (SEE forces, CE velocities, activation rates, joint moments)
         return
     _kinematics_lanes(P, OUT, WS, nl)
-    _generalised_forces_lanes(MM, has_M, P, OUT, WS, nl)
+    _generalised_forces_lanes(MM, has_M, AG, P, OUT, WS, nl)
     _mass_matrix_lanes(P, WS, nl)
     if want_jd and friction_in_w(P):  # the W data of the free body in contact: M and D_f
         _friction_w_data_lanes(P, JD, WS, nl)
@@ -678,16 +681,20 @@ def _dyn_lanes_impl(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl, full):
 # a*b+c into fused multiply-adds), so a state gives bit-identical results whichever way it is evaluated. numba
 # does not track dependencies between files: after editing the implementation (or physics.py), clear the caches
 # (`make clean-cache`) or callers in other modules keep an inlined old copy.
+UNIT_AID_GAIN = np.ones(LANES)
+"""The aid gain of every lane of a block that has no per-lane gain (a compile-time constant): the aid as packed."""
+
+
 @nb.njit(cache=True, error_model="numpy")
 def dyn_lanes(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl, full=True):
-    """:func:`_dyn_lanes_impl` on ``nl`` lanes (vectorised)."""
-    _dyn_lanes_impl(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl, full)
+    """:func:`_dyn_lanes_impl` on ``nl`` lanes (vectorised), the aid as packed."""
+    _dyn_lanes_impl(X, U, MM, has_M, UNIT_AID_GAIN, P, OUT, JD, want_jd, WS, BAD, nl, full)
 
 
 @nb.njit(cache=True, error_model="numpy")
 def dyn_lane1(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, full=True):
-    """:func:`_dyn_lanes_impl` on lane 0 only (scalar code)."""
-    _dyn_lanes_impl(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, 1, full)
+    """:func:`_dyn_lanes_impl` on lane 0 only (scalar code), the aid as packed."""
+    _dyn_lanes_impl(X, U, MM, has_M, UNIT_AID_GAIN, P, OUT, JD, want_jd, WS, BAD, 1, full)
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")

@@ -211,6 +211,22 @@ class Gait2de:
         return x
 
 
+    def apply_impulse(self, x: np.ndarray, impulse: float) -> None:
+        """A horizontal push: add ``impulse`` (N s, + forward) to the body's forward momentum at states ``x``
+        (..., 50), in place, as an instantaneous change of the hip's forward speed by ``impulse / body_mass``. Every
+        segment's centre of mass moves with the hip coordinate (q0), so the body's momentum changes by exactly the
+        impulse and nothing else jumps. A force F held for d seconds is the impulse F·d compressed to one instant.
+
+        Raises:
+            ValueError: on a held trunk (its coordinates are not free) or a non-finite impulse.
+        """
+        if self.fixed_trunk is not None:
+            raise ValueError("push: the trunk is held (a push needs a free body)")
+        if not math.isfinite(impulse):
+            raise ValueError(f"push: expected a finite impulse in N s, got {impulse!r}")
+        x[..., layout.QDOT.start] += impulse / self.params.body_mass
+
+
 def _split(out: np.ndarray) -> DynamicsOutput:
     return DynamicsOutput(
         out[..., K.O_XDOT : K.O_GRF],

@@ -22,6 +22,8 @@ _LAZY = {
     "HipSwingV1Env": ".hip_swing",
     "HipSwingV1VectorEnv": ".hip_swing",
     "HipSwingVectorEnv": ".hip_swing",
+    "WalkEnv": ".walk",
+    "WalkVectorEnv": ".walk",
 }
 
 __all__ = ["ENV_VARIANTS", "EPISODE_STEPS", "register_envs", *_LAZY]

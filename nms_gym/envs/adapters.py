@@ -17,7 +17,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..engine import Engine, EngineConfig
+from ..engine import Engine, EngineConfig, RandomPushes
 from ..tasks import observation_bounds
 
 CONTROL_DT = 0.02  # s, default control period (50 Hz)
@@ -100,6 +100,7 @@ class NmsEnv(gym.Env):
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": round(1.0 / CONTROL_DT)}
     task_name: ClassVar[str] = ""
+    render_follow: ClassVar[bool] = False  # the camera follows the hip (a free body that walks away)
 
     def __init__(
         self,
@@ -113,6 +114,7 @@ class NmsEnv(gym.Env):
         render_mode: str | None = None,
         upper_controller: str | None = None,
         dopamine: float | None = None,
+        pushes: RandomPushes | None = None,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -124,7 +126,7 @@ class NmsEnv(gym.Env):
         _check_initial_noise(initial_noise)
         name = task_name or type(self).task_name
         self._cfg = EngineConfig(name, control_dt, substep, impairments, _merge_task_params(task, initial_noise),
-                                 episode_steps, upper_controller, dopamine)  # fmt: skip
+                                 episode_steps, upper_controller, dopamine, pushes)  # fmt: skip
         self._engine = Engine(1, self._cfg)
         self.metadata = {**self.metadata, "render_fps": 1.0 / control_dt}
         self.action_space = _action_space(self._engine)
@@ -146,11 +148,13 @@ class NmsEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
+        options = dict(options or {})
+        aid = options.pop("aid", None)
         if options:
-            raise ValueError(f"options: {type(self).__name__}.reset takes no options, got {sorted(options)}")
+            raise ValueError(f"options: unknown key(s) {sorted(options)}; the only option is 'aid' (tasks with an aid)")
         limit = _time_limit(self)
         self._episode_end = limit if limit is not None else self._cfg.episode_steps
-        self._engine.reset_rows(np.array([0]), [self.np_random])
+        self._engine.reset_rows(np.array([0]), [self.np_random], aid=aid)
         return self._engine.observation()[0], self._engine.info_row(0)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -168,6 +172,11 @@ class NmsEnv(gym.Env):
             self.render()
         return self._engine.observation()[0], reward.item(0), done, False, info
 
+    def set_next_aid(self, aid: float) -> None:
+        """The equilibrium aid's level (in [0, 1]) of the next episodes (from the next reset on; a curriculum's
+        level). Only tasks on a network with an aid."""
+        self._engine.set_next_aid(np.array([0]), aid)
+
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
@@ -175,7 +184,7 @@ class NmsEnv(gym.Env):
         if self._renderer is None:
             from ..render import StickFigureRenderer
 
-            self._renderer = StickFigureRenderer(width=480, height=480)
+            self._renderer = StickFigureRenderer(width=480, height=480, follow=self.render_follow)
         stick, act = self._engine.body_stick(0)
         frame = self._renderer.render(stick, act)
         self.last_frame = frame
@@ -247,6 +256,7 @@ class NmsVectorEnv(VectorEnv):
         render_mode: str | None = None,
         upper_controller: str | None = None,
         dopamine: float | None = None,
+        pushes: RandomPushes | None = None,
     ):
         if render_mode is not None:
             raise ValueError("render_mode: the vector env does not render; render a single env instead")
@@ -258,7 +268,7 @@ class NmsVectorEnv(VectorEnv):
         self.autoreset_mode = _autoreset_mode(autoreset_mode)
         name = task_name or type(self).task_name
         self._cfg = EngineConfig(name, control_dt, substep, impairments, _merge_task_params(task, initial_noise),
-                                 max_episode_steps, upper_controller, dopamine)  # fmt: skip
+                                 max_episode_steps, upper_controller, dopamine, pushes)  # fmt: skip
         self._engine = Engine(num_envs, self._cfg)
         self.num_envs = num_envs
         self.max_episode_steps = max_episode_steps
@@ -306,8 +316,9 @@ class NmsVectorEnv(VectorEnv):
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
+        aid = options.pop("aid", None)
         if options:
-            raise ValueError(f"options: unknown key(s) {sorted(options)}; the only option is 'reset_mask'")
+            raise ValueError(f"options: unknown key(s) {sorted(options)}; the options are 'reset_mask' and 'aid'")
         if mask is None:
             mask = np.ones(self.num_envs, dtype=bool)
         elif not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_ and mask.shape == (self.num_envs,)):
@@ -321,10 +332,13 @@ class NmsVectorEnv(VectorEnv):
         else:
             raise ValueError(f"seed: expected None, an int or {self.num_envs} seeds, got {seed!r}")
         rows = np.flatnonzero(mask)
+        if aid is not None and not (np.ndim(aid) == 0 or np.shape(aid) == (self.num_envs,)):
+            raise ValueError(f"options['aid']: expected a level in [0, 1] or {self.num_envs} of them, got {aid!r}")
         for i in rows:
             if seeds[i] is not None or self._unreset[i]:
                 self._rngs[i] = gym.utils.seeding.np_random(seeds[i])[0]
-        self._engine.reset_rows(rows, [self._rngs[i] for i in rows])
+        row_aid = aid if aid is None or np.ndim(aid) == 0 else np.asarray(aid)[rows]  # (one per sub-env: the reset's)
+        self._engine.reset_rows(rows, [self._rngs[i] for i in rows], aid=row_aid)
         self._unreset[rows] = False
         self._ended[rows] = False
         return self._engine.observation(), self._masked(self._engine.info(), mask)
@@ -386,6 +400,11 @@ class NmsVectorEnv(VectorEnv):
         info.update(final)
         self._ended = done if mode != AutoresetMode.SAME_STEP else np.zeros(self.num_envs, dtype=bool)
         return eng.observation(), reward, terminated, truncated, info
+
+    def set_next_aid(self, aid: Any) -> None:
+        """The equilibrium aid's level (in [0, 1]; one, or one per sub-env) of every sub-env's next episodes, from its
+        next reset or autoreset on (a curriculum's level; episodes in progress keep theirs)."""
+        self._engine.set_next_aid(np.arange(self.num_envs), aid)
 
     def close_extras(self, **kwargs: Any) -> None:
         pass

@@ -30,10 +30,12 @@ ENV_VARIANTS: dict[str, dict] = {
     "nms_gym/HipSwing-PD-tremor-v0": {"impairments": "tremor"},
     "nms_gym/HipSwing-PD-freezing-v0": {"impairments": "freezing"},
     "nms_gym/DBS-v0": {},
+    "nms_gym/Walk-v0": {},
 }
 #: registered ids -> the classes of ``nms_gym.envs`` they make: ``<name>Env`` and ``<name>VectorEnv``.
 ENTRY_POINTS: dict[str, str] = {
-    i: "DBS" if i.startswith("nms_gym/DBS") else "HipSwingV1" if i.endswith("-v1") else "HipSwing" for i in ENV_VARIANTS
+    i: "DBS" if i.startswith("nms_gym/DBS") else "Walk" if i.startswith("nms_gym/Walk") else
+    "HipSwingV1" if i.endswith("-v1") else "HipSwing" for i in ENV_VARIANTS
 }
 
 

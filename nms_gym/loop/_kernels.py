@@ -166,6 +166,7 @@ class _Scratch(NamedTuple):
     isyn: np.ndarray  # (2 n_cpg, ·) synaptic currents into RG_F, RG_E of each CPG
     loadb: np.ndarray  # (n_cpg, ·) loads at the last full evaluation (body weights)
     loadd: np.ndarray  # (n_cpg, ·) the delayed loads the load sensors read at this evaluation
+    aidg: np.ndarray  # (·,) the lanes' aid gains (LoopModifiers.aid_gain)
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
@@ -180,7 +181,7 @@ def _scratch(body, ny, ncpg, width):
                     np.empty(width, dtype=np.bool_), np.empty(width), np.empty(width), np.empty((4 * nu + 1, width)),
                     np.empty((nc, width)), np.empty((NLAY * nc, width)), np.empty(((NMLR + NSENS) * nc, width)),
                     np.empty(width, dtype=np.bool_), np.zeros((2 * nc, width)), np.zeros((nc, width)),
-                    np.zeros((nc, width)))  # fmt: skip
+                    np.zeros((nc, width)), np.ones(width))  # fmt: skip
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
@@ -191,7 +192,7 @@ def _borrowed(S):
                     borrow(S.ob), borrow(S.jd), borrow(S.ws), borrow(S.bad), borrow(S.acc), borrow(S.run),
                     borrow(S.tb), borrow(S.tp), borrow(S.mods), borrow(S.hold), borrow(S.layb), borrow(S.mv),
                     borrow(S.constc), borrow(S.isyn), borrow(S.loadb),
-                    borrow(S.loadd))  # fmt: skip
+                    borrow(S.loadd), borrow(S.aidg))  # fmt: skip
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
@@ -324,9 +325,9 @@ def _deriv(body, nx, nu, S, YS, TS, tshift, e0, nl, CMD, cl, net, tremor, DELAY,
                 v = (v + amp * s) if amp != 0.0 else v
             UB[i, b] = min(max(v, 0.0), 1.0)
     if nl == 1:
-        body_eval1(body, YS, UB, UB, False, S.ob, S.jd, want_jd, S.ws, S.bad, full)
+        body_eval1(body, YS, UB, UB, False, S.aidg, S.ob, S.jd, want_jd, S.ws, S.bad, full)
     else:
-        body_eval(body, YS, UB, UB, False, S.ob, S.jd, want_jd, S.ws, S.bad, nl, full)
+        body_eval(body, YS, UB, UB, False, S.aidg, S.ob, S.jd, want_jd, S.ws, S.bad, nl, full)
     if not full:
         return
     scale = net.load_scale[0]
@@ -374,6 +375,7 @@ def _block(body_owned, st, CMD_OWNED, cl, net_owned, mods, h, nsub, e0, nl, owne
     TPHASE = mods.tremor_phase
     TFREQ = mods.tremor_freq
     DELAY = borrow(mods.sensor_delay)
+    AIDG = mods.aid_gain
     jdof = net.jdof
     YB = S.yb
     MODS = S.mods
@@ -395,6 +397,7 @@ def _block(body_owned, st, CMD_OWNED, cl, net_owned, mods, h, nsub, e0, nl, owne
             MODS[MOD_TPHASE * nu + i, b] = TPHASE[e, i]
             tremor = tremor or TAMP[e, i] != 0.0
         MODS[4 * nu, b] = TFREQ[e]
+        S.aidg[b] = AIDG[e]
         for c in range(ncpg):
             S.loadb[c, b] = LOAD[e, c]
         d = DELAY[e]

@@ -38,9 +38,11 @@ class LoopModifiers(KernelStruct):
         tremor_freq: (n,) its frequency (Hz).
         tremor_phase: (n, 16) its phase per muscle (rad); flexor 0 and extensor π gives antiphase bursts.
         sensor_delay: (n,) int64 delay of the joint angle seen by the sensory neurons, in integrator substeps.
+        aid_gain: (n,) gain on the body's equilibrium aid (:mod:`nms_gym.body.aid`; 1 = the aid as the network
+            packs it, 0 = none): a task's per-episode aid level, not an impairment, so :meth:`reset` leaves it.
     """
 
-    _fields = ("mn_gain", "u_tonic", "tremor_amp", "tremor_freq", "tremor_phase", "sensor_delay")
+    _fields = ("mn_gain", "u_tonic", "tremor_amp", "tremor_freq", "tremor_phase", "sensor_delay", "aid_gain")
 
     @classmethod
     def neutral(cls, n: int) -> LoopModifiers:
@@ -49,7 +51,7 @@ class LoopModifiers(KernelStruct):
             raise ValueError(f"n: expected a positive number of environments, got {n!r}")
         nu = layout.NMUS
         return cls(np.ones((n, nu)), np.zeros((n, nu)), np.zeros((n, nu)), np.zeros(n), np.zeros((n, nu)),
-                   np.zeros(n, dtype=np.int64))  # fmt: skip
+                   np.zeros(n, dtype=np.int64), np.ones(n))  # fmt: skip
 
     @property
     def n(self) -> int:
@@ -61,7 +63,7 @@ class LoopModifiers(KernelStruct):
         return LoopModifiers(*(np.ascontiguousarray(a[rows]) for a in self))
 
     def reset(self, mask: np.ndarray | None = None) -> None:
-        """Return the selected envs (all if ``mask`` is None) to the neutral values."""
+        """Return the selected envs (all if ``mask`` is None) to the neutral values (``aid_gain`` stays)."""
         sel = slice(None) if mask is None else mask
         self.mn_gain[sel] = 1.0
         self.u_tonic[sel] = 0.0

@@ -10,6 +10,8 @@ name              task
 ``hip_swing``     the same task on the v0 network, whose toe strikes the ground (``nms_gym/HipSwing-v0``)
 ``dbs``           closed-loop deep-brain stimulation of the basal ganglia that drive the v1 hip swing
                   (:mod:`nms_gym.tasks.dbs`, ``nms_gym/DBS-v0``)
+``walk``          walk at a target speed on the free body with the walking network, needing little aid
+                  (:mod:`nms_gym.tasks.walk`, ``nms_gym/Walk-v0``)
 ================  ==================================================================================================
 
 :data:`TASKS` maps the names to the classes; :func:`register_task` adds one (the engine then builds it by name).
@@ -35,6 +37,7 @@ from .base import (
 )
 from .dbs import DBSParams, DBSTask
 from .hip_swing import HipSwingParams, HipSwingTask, HipSwingV1Task
+from .walk import WalkParams, WalkTask
 
 TASKS: dict[str, type[Task]] = {}
 """Registry: task name → class."""
@@ -53,6 +56,7 @@ def register_task(cls: type[Task]) -> type[Task]:
 register_task(HipSwingTask)
 register_task(HipSwingV1Task)
 register_task(DBSTask)
+register_task(WalkTask)
 
 __all__ = [
     "COMMAND_MODES",
@@ -68,6 +72,8 @@ __all__ = [
     "ObsEntry",
     "Task",
     "TaskKernels",
+    "WalkParams",
+    "WalkTask",
     "map_actions",
     "markdown_observation_table",
     "observation_bounds",

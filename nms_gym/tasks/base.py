@@ -22,8 +22,9 @@ task's kernels at compile time (``numba.extending.overload``), so the engine is 
 * ``step(ks, st, action, prev_action, steps, terms, code)``: after the closed loop advanced one control step —
   ``st`` the :class:`~nms_gym.loop.LoopState` (``st.t`` the time at the end of the step), ``action`` /
   ``prev_action`` (n, A) the clipped normalised actions of this and the previous step, ``steps`` (n,) the step count
-  including this step — write the reward terms into ``terms[:, :n_terms]`` and their sum into ``terms[:, n_terms]``,
-  and, for rows whose ``code`` is 0, the task's termination code (0 none, ``FIRST_TASK_CODE + k`` for
+  including this step — write the reward terms into ``terms[:, :n_terms]`` (the engine writes their sum, the
+  reward, into ``terms[:, n_terms]``), and, for rows whose ``code`` is 0, the task's termination code (0 none,
+  ``FIRST_TASK_CODE + k`` for
   ``Task.terminations[k]``);
 * ``observe(ks, st, prev_action, out)``: the (n, n_obs) float32 observations.
 
@@ -377,6 +378,11 @@ class Task(abc.ABC):
     @abc.abstractmethod
     def observe(self, state: LoopState, prev_action: np.ndarray, out: np.ndarray) -> None:
         """Write the (n, n_obs) float32 observations into ``out`` (calls the compiled observe kernel)."""
+
+    def aid_levels(self) -> np.ndarray | None:
+        """(n,) the rows' equilibrium-aid levels (an array the engine writes a reset's ``aid`` into and copies into
+        the loop's aid gain), or None (default: the task has no per-row aid; the network's aid acts as it is)."""
+        return None
 
     def activity(self) -> np.ndarray:
         """(n,) normalised movement activity in [0, 1] (what a resting tremor is gated by); default 0."""

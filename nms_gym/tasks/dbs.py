@@ -168,7 +168,6 @@ def _step(ks, st, action, prev_action, steps, terms, code):
         terms[i, 0] = -w[0] * min(bg[i, 0] / refs[0], 2.0)
         terms[i, 1] = -w[1] * energy
         terms[i, 2] = -w[2] * min(abs(ks.amp_est[i] - refs[1]) / refs[1], 1.0)
-        terms[i, 3] = (terms[i, 0] + terms[i, 1]) + terms[i, 2]
         if t[i] >= refs[3]:
             sums[i, 0] += bg[i, 0]
             sums[i, 1] += energy

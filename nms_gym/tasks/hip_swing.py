@@ -243,7 +243,6 @@ def _step(ks, st, action, prev_action, steps, terms, code):
         terms[i, 1] = -w[1] * min(aerr, 1.0)
         terms[i, 2] = -w[2] * (eff / nd)
         terms[i, 3] = -w[3] * (sm / na) / 4.0
-        terms[i, 4] = ((terms[i, 0] + terms[i, 1]) + terms[i, 2]) + terms[i, 3]
         trace[i, min(steps[i], cap)] = hip
 
 
