@@ -83,7 +83,7 @@ results: $(STAMP)
 clean: clean-cache
 	rm -rf $(VENV) $(RLLIB_VENV) $(MYO_VENV) demo_out .pytest_cache .ruff_cache
 
-# numba caches compiled kernels per source file and does not see edits in the files they call or inline
-# (the closed loop inlines the body model): after editing a kernel module, drop every cached kernel.
+# numba's cache is keyed on the package's sources (nms_gym/_compile.py: a folder per source version), so an edit
+# can no longer run stale compiled code; this removes every cached kernel (all versions).
 clean-cache:
 	find nms_gym -name '*.nbi' -delete -o -name '*.nbc' -delete

@@ -443,7 +443,12 @@ def evaluate_bundle(cfg: TrainConfig, policy, episodes: int) -> dict[str, Any]:
     kw = {"env_id": cfg.env_id, "episodes": episodes, "seed": EVAL_SEED, "env_kwargs": cfg.env_kwargs}
     out = {"env_id": cfg.env_id, "env_kwargs": cfg.env_kwargs, "episodes": episodes, "eval_seed": EVAL_SEED,
            "agent": evaluate_policy(policy, **kw)}  # fmt: skip
-    for name, base in baselines(cfg.env_id, EVAL_SEED).items():
+    import gymnasium as gym
+
+    probe = gym.make(cfg.env_id, **cfg.env_kwargs)
+    action_dim = int(probe.action_space.shape[0])
+    probe.close()
+    for name, base in baselines(cfg.env_id, EVAL_SEED, action_dim).items():
         out[name] = evaluate_policy(base, **kw)
     return out
 
@@ -454,7 +459,10 @@ def controllers(result: dict[str, Any]) -> list[str]:
 
 
 SUMMARY_KEYS = ("return", "period_error", "amplitude_error", "effort", "clinical_hip_rom_rad", "clinical_cycle_time_cv",
-                "clinical_beta_rms", "clinical_stimulation_energy", "clinical_dbs_frequency_hz")  # fmt: skip
+                "clinical_beta_rms", "clinical_stimulation_energy", "clinical_dbs_frequency_hz", "length_s",
+                "clinical_speed_m_s", "clinical_stride_length_m", "clinical_cadence_steps_min",
+                "clinical_aid_positive_work_j_per_s", "clinical_harness_impulse_pct_bw",
+                "clinical_pitch_moment_rms_n_m")  # fmt: skip
 
 
 def summary_table(result: dict[str, Any]) -> str:

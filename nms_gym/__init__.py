@@ -7,7 +7,11 @@ Importing the package registers the environments::
     env = gym.make("nms_gym/HipSwing-v0")
 """
 
-from .envs.registration import ENV_VARIANTS, EPISODE_STEPS, register_envs
+from ._compile import configure_cache
+
+configure_cache()  # (before any kernel module is imported: numba's cache keyed on the sources)
+
+from .envs.registration import ENV_VARIANTS, EPISODE_STEPS, register_envs  # noqa: E402
 
 __version__ = "0.2.0"
 

@@ -226,6 +226,12 @@ class Engine:
         self.task: Task = task_cls(params, self.loop, n, cfg.control_dt, cfg.episode_steps)
         cmap = self.task.command
         self.upper = self._upper_controller(task_cls, params)
+        # the basal ganglia's command is the map's neutral one plus the GPi's modulation: on a network whose CPGs have
+        # another neutral command (the walker's sigma_s 10.76), the modulation acts about each CPG's own
+        self._upper_offset = None
+        if self.upper is not None and not self.task.upper_inputs:
+            offset = self.loop.neutral - np.asarray(self.upper.mlr_map.neutral)[None, :]
+            self._upper_offset = offset if np.any(offset != 0.0) else None
 
         self.state = self.loop.initial_state(n)
         self.cmd = self.loop.command_buffer(n)
@@ -323,6 +329,8 @@ class Engine:
         self.prev_action[rows] = self._neutral_prev_action
         if self.upper is not None:  # the rows' circuits at their equilibrium give the first command
             self.command[rows] = self.upper.reset_rows(rows, rngs)[:, None, :]
+            if self._upper_offset is not None:
+                self.command[rows] += self._upper_offset
             if not self.task.upper_inputs:
                 self.prev_action[rows] = self.task.command.to_normalised(self.command[rows, 0, :])
         self.steps[rows] = 0
@@ -483,6 +491,8 @@ class Engine:
         if self.upper.step(action, self._action, self.agent_command, self.steps, self.command,
                            None if own else self._task_action, cmap.low, cmap.half_range) >= 0:  # fmt: skip
             _raise_non_finite(action)
+        if self._upper_offset is not None:
+            self.command += self._upper_offset
         if not self._impaired:
             self.loop.write_commands(self.cmd, self.command)
         return self._action if own else self._task_action

@@ -65,8 +65,25 @@ def random_policy(seed: int = 0, action_dim: int = 4) -> Policy:
     return policy
 
 
-def baselines(env_id: str, seed: int = 0) -> dict[str, Policy]:
-    """The reference controllers of an id, by name (``<name>_baseline``; see the module docstring)."""
+WALK_NEUTRAL_ACTION = np.array([0.0, -0.49894737, 0.0, 0.0], dtype=np.float32)
+"""``Walk-v0``'s action (per command group) of the walking network's own command: i_inj 0, σs 10.76, α_MLR 1,
+θ_MLR 0 (``nms_gym/loop/walk.toml``)."""
+WALK_BEST_CONSTANT_ACTION = np.array([0.0, -0.55, -0.1, -0.25], dtype=np.float32)
+"""``Walk-v0``'s best constant action at aid 0.25 of a 150-point grid (σs 8.4–13.4, α_MLR 0.8–1.2, θ_MLR −1…1;
+``research/walk_env/constant_commands.py``): σs 9.78, α_MLR 0.9, θ_MLR −1; it walks 17.5 s there (none of the grid
+walks 60 s below aid 0.30)."""
+
+
+def baselines(env_id: str, seed: int = 0, action_dim: int | None = None) -> dict[str, Policy]:
+    """The reference controllers of an id, by name (``<name>_baseline``; see the module docstring); ``action_dim``
+    (the env's, when a kwarg changes it: ``Walk-v0``'s command modes) sizes them."""
+    if env_id.startswith("nms_gym/Walk"):
+        groups = (action_dim or 4) // 4
+        return {
+            "constant_baseline": constant_policy(np.tile(WALK_NEUTRAL_ACTION, groups)),
+            "best_constant_baseline": constant_policy(np.tile(WALK_BEST_CONSTANT_ACTION, groups)),
+            "random_baseline": random_policy(seed, 4 * groups),
+        }
     if env_id.startswith("nms_gym/DBS"):
         return {
             "no_dbs_baseline": constant_policy(NO_DBS_ACTION),
@@ -84,7 +101,9 @@ def evaluate_policy(
     env_kwargs: dict[str, Any] | None = None,
     warmup_s: float = METRICS_WARMUP_S,
 ) -> dict[str, Any]:
-    """Run ``episodes`` full episodes (seeds ``seed + i``); returns ``{"episodes": [...], "mean": ..., "sd": ...}``."""
+    """Run ``episodes`` episodes (seeds ``seed + i``) to their end — the time limit, or a task's own termination (a
+    walker's fall; numerical failure is an error); returns ``{"episodes": [...], "mean": ..., "sd": ...}``, each
+    episode with its ``return``, ``length_s`` and ``termination`` (``"time_limit"`` or the task's reason)."""
     if episodes < 1:
         raise ValueError(f"episodes: expected a positive integer, got {episodes}")
     import nms_gym  # noqa: F401  (registers the ids)
@@ -99,10 +118,30 @@ def evaluate_policy(
     effort = np.zeros(episodes)
     counted = 0
     tracking = "period_estimate_s" in info  # a hip-swing task: tracking errors and effort
-    for k in range(steps):  # every episode ends at the last step (NEXT_STEP: its info is the episode's last)
+    alive = np.ones(episodes, dtype=bool)  # episodes not yet ended (an ended one autoresets and is ignored)
+    length = np.zeros(episodes)
+    reason = ["time_limit"] * episodes
+    last: dict[str, np.ndarray] = {}  # the clinical metrics of each episode's last info
+    own = venv.engine.task.terminations
+    dt = venv.engine.cfg.control_dt
+    for k in range(steps):  # NEXT_STEP: an episode's last info is the step that ends it
         action = np.asarray(policy(obs), dtype=np.float32)
-        obs, reward, term, _trunc, info = venv.step(action)
-        ret += reward
+        obs, reward, term, trunc, info = venv.step(action)
+        ret += np.where(alive, reward, 0.0)
+        length += np.where(alive, dt, 0.0)
+        ended = alive & (term | trunc)
+        if ended.any():
+            for key in (c for c in info if c.startswith("clinical_")):
+                last.setdefault(key, np.full(episodes, np.nan))[ended] = info[key][ended]
+            for i in np.flatnonzero(ended & term):
+                reason[i] = str(info["termination"][i])
+        if np.any(ended & term) and not own:
+            raise RuntimeError(f"evaluation: numerical failure in episode(s) {np.flatnonzero(term).tolist()}")
+        if any(reason[i] == "numerical_failure" for i in np.flatnonzero(ended)):
+            raise RuntimeError(f"evaluation: numerical failure in episode(s) {np.flatnonzero(term).tolist()}")
+        alive &= ~ended
+        if not alive.any():
+            break
         if tracking and (k + 1) * venv.engine.cfg.control_dt >= warmup_s:
             p_est, p_t = info["period_estimate_s"], info["target_period_s"]
             a_est, a_t = info["amplitude_estimate_rad"], info["target_amplitude_rad"]
@@ -111,20 +150,17 @@ def evaluate_policy(
             counted += 1
         if tracking:
             effort += 0.5 * (info["excitation_flexor"] ** 2 + info["excitation_extensor"] ** 2)
-        if np.any(term):
-            raise RuntimeError(f"evaluation: numerical failure in episode(s) {np.flatnonzero(term).tolist()}")
-    clinical = [k for k in info if k.startswith("clinical_")]
     venv.close()
     per_episode = []
     for i in range(episodes):
-        row = {"seed": seed + i, "return": float(ret[i])}
+        row = {"seed": seed + i, "return": float(ret[i]), "length_s": float(length[i]), "termination": reason[i]}
         if tracking:
             row["period_error"] = float(perr[i] / max(counted, 1))
             row["amplitude_error"] = float(aerr[i] / max(counted, 1))
             row["effort"] = float(effort[i] / steps)
-        row.update({k: float(info[k][i]) for k in clinical if info[f"_{k}"][i]})
+        row.update({k: float(v[i]) for k, v in last.items()})
         per_episode.append(row)
-    keys = [k for k in per_episode[0] if k != "seed"]
+    keys = [k for k in per_episode[0] if k not in ("seed", "termination")]
     mean = {k: float(np.nanmean([r[k] for r in per_episode])) for k in keys}
     sd = {k: float(np.nanstd([r[k] for r in per_episode])) for k in keys}
     return {"env_id": env_id, "episodes": per_episode, "mean": mean, "sd": sd}

@@ -226,6 +226,19 @@ def test_rllib_config_is_strict():
             tr.load_config(config, [override])
 
 
+def test_the_walking_rllib_config_builds_its_env():
+    """configs/rllib/ppo_walk.toml parses strictly and its env kwargs make the native walking vector env."""
+    import gymnasium as gym
+
+    tr = _rllib_trainer()
+    cfg = tr.load_config(ROOT / "configs" / "rllib" / "ppo_walk.toml")
+    assert cfg.env_id == "nms_gym/Walk-v0" and cfg.env_kwargs == {"aid": 0.6, "command_mode": "shared"}
+    venv = gym.make_vec(tr.qualified_id(cfg.env_id), num_envs=2, vectorization_mode="vector_entry_point",
+                        **cfg.env_kwargs)  # fmt: skip
+    _, info = venv.reset(seed=0)
+    np.testing.assert_array_equal(info["aid_level"], [0.6, 0.6])
+
+
 def test_rl_zoo3_hyperparameters_name_every_registered_id():
     """``configs/rl_zoo3/ppo.yml`` has an entry for each id (rl_zoo3 refuses an env without hyperparameters)."""
     import re

@@ -25,3 +25,34 @@ def test_warmup_command_compiles_every_kernel(capsys):
     assert main(["warmup", "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "kernels ready in" in out
+
+
+def test_an_edited_kernel_never_runs_its_old_compiled_code(tmp_path):
+    """A kernel that inlines a function of another module, in a copy of the package: after that module is edited,
+    the kernel's result changes (numba keys a cache on the kernel's own file only; nms_gym keys it on every source).
+    """
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    pkg = tmp_path / "nms_gym"
+    shutil.copytree(Path(_compile.__file__).parent, pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    (pkg / "_probe_a.py").write_text("import numba\n\n@numba.njit(cache=True, inline='always')\ndef f():\n"
+                                     "    return 1.0\n")  # fmt: skip
+    (pkg / "_probe_b.py").write_text("import numba\nfrom ._probe_a import f\n\n@numba.njit(cache=True)\ndef g():\n"
+                                     "    return f() + 1.0\n")  # fmt: skip
+    env = {k: v for k, v in __import__("os").environ.items() if k != "NUMBA_CACHE_DIR"}
+
+    def run() -> str:
+        code = "import nms_gym, numba; from nms_gym._probe_b import g; print(g(), numba.config.CACHE_DIR)"
+        out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                             check=True)  # fmt: skip
+        return out.stdout.split()
+
+    first = run()
+    assert first[0] == "2.0" and first[1].startswith(str(pkg / "__pycache__" / "numba-"))
+    assert run() == first  # the same sources: the same cache folder, loaded
+    (pkg / "_probe_a.py").write_text((pkg / "_probe_a.py").read_text().replace("return 1.0", "return 5.0"))
+    second = run()
+    assert second[0] == "6.0" and second[1] != first[1]

@@ -216,3 +216,50 @@ def test_the_docstring_tables_are_the_tasks():
     env = gym.make("nms_gym/Walk-v0")
     for i, o in enumerate(env.unwrapped.engine.observations):
         assert f"| {i} | {o.name} — {o.description} | {o.unit} |" in doc
+
+
+@pytest.mark.parametrize("task", ["walk", "hip_swing_v1"])
+def test_a_batch_split_over_threads_is_bit_for_bit_one_thread(task):
+    """The native batch runs its row ranges in parallel threads (one per core it may use): the same numbers."""
+    from nms_gym.loop.closed_loop import PARALLEL_MIN_ROWS
+
+    n = PARALLEL_MIN_ROWS + 37  # three blocks, the last one partial
+    out = []
+    for threads in (1, 2, 3):
+        eng = Engine(n, EngineConfig(task, 0.02))
+        eng.loop.threads = threads
+        eng.reset_rows(np.arange(n), [np.random.default_rng(i) for i in range(n)])
+        rng = np.random.default_rng(7)
+        for _ in range(15):
+            eng.advance(rng.uniform(-1, 1, (n, eng.action_dim)))
+        out.append((eng.observation().copy(), eng.state.y.copy()))
+    for obs, y in out[1:]:
+        np.testing.assert_array_equal(obs, out[0][0])
+        np.testing.assert_array_equal(y, out[0][1])
+
+
+def test_the_aid_curriculum_lowers_the_aid_on_success_and_raises_it_on_failure():
+    from types import SimpleNamespace
+
+    from nms_gym.envs.sb3 import AidCurriculum, SB3VecEnv
+
+    venv = gym.make_vec("nms_gym/Walk-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                        autoreset_mode="SameStep")  # fmt: skip
+    env = SB3VecEnv(venv)
+    cb = AidCurriculum(start=0.6, step=0.2, floor=0.1, promote=0.75, demote=0.5, window=4)
+    cb.model = SimpleNamespace(get_env=lambda: env, logger=SimpleNamespace(record=lambda *a: None))
+    cb._on_training_start()
+    env.reset()
+    np.testing.assert_array_equal(venv.unwrapped.engine.task.aid_levels(), [0.6, 0.6])
+    ok = {"TimeLimit.truncated": True}
+    fall = {"TimeLimit.truncated": False, "termination": "trunk_toppled_backward"}
+    for infos, level in (([ok, ok], 0.6), ([ok, fall], 0.4), ([ok, ok], 0.4), ([ok, ok], 0.2), ([ok, ok], 0.2),
+                         ([ok, ok], 0.1), ([fall, fall], 0.1), ([fall, ok], 0.3)):  # fmt: skip
+        cb.locals = {"dones": np.array([True, True]), "infos": infos}
+        cb._on_step()
+        assert cb.level == pytest.approx(level)
+    env.reset()  # the new level applies from the sub-envs' next resets
+    np.testing.assert_allclose(venv.unwrapped.engine.task.aid_levels(), [0.3, 0.3])
+    assert [round(h[1], 6) for h in cb.history] == [0.6, 0.4, 0.2, 0.1, 0.3]
+    with pytest.raises(ValueError, match="AidCurriculum"):
+        AidCurriculum(start=0.5, floor=0.6)

@@ -524,15 +524,23 @@ def loop_run(body, st, CMD, net, mods, h, nsub):
 
     Returns -1, or (advancing nothing) the first env whose sensory delay is outside [0, HIST_LEN).
     """
+    return loop_run_rows(body, st, CMD, net, mods, h, nsub, 0, st.y.shape[0])
+
+
+@nb.njit(cache=True, error_model="numpy", nogil=True)
+def loop_run_rows(body, st, CMD, net, mods, h, nsub, first, stop):
+    """:func:`loop_run` on environments ``first .. stop - 1`` only (blocks of LANES from ``first``), without the
+    GIL: threads may advance disjoint row ranges of one state at once (:meth:`ClosedLoop.advance`); each call has
+    scratch of its own and writes only its rows, so the results are bit-identical to one call over all rows when
+    ``first`` is a multiple of LANES."""
     bad = _check_delays(mods.sensor_delay, st.hist.shape[2])
     if bad >= 0:
         return bad
     y = st.y
-    n = y.shape[0]
     S = _scratch(body, y.shape[1], net.jdof.shape[0], LANES)
     cmd = CMD.reshape(-1)
-    for e0 in range(0, n, LANES):
-        _block(body, st, cmd, CMD.shape[2], net, mods, h, nsub, e0, min(LANES, n - e0), S)
+    for e0 in range(first, stop, LANES):
+        _block(body, st, cmd, CMD.shape[2], net, mods, h, nsub, e0, min(LANES, stop - e0), S)
     return -1
 
 

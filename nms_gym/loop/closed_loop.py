@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,6 +51,19 @@ def loop_kernels(handle_type: type) -> tuple:
     return kernel_for(K.loop_run, handle_type), kernel_for(K.loop_run1, handle_type)
 
 
+PARALLEL_MIN_ROWS = 2 * K.LANES
+"""Rows from which :meth:`ClosedLoop.advance` splits a batch over its threads (:attr:`ClosedLoop.threads`): fewer
+are one or two blocks of LANES rows, not worth a thread each."""
+
+
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity; ``os.cpu_count()`` where that is not known)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
 class LoopDiverged(RuntimeError):
     """The closed-loop state became non-finite (``time`` in s, ``env`` index)."""
 
@@ -72,6 +87,9 @@ class ClosedLoop:
         network: the CPG network as arrays (:class:`Network`).
         n_cpg: number of CPGs; ``nx``: body state rows; ``ny``: combined state rows.
         neutral: (n_cpg, N_COMMAND) each CPG's neutral physical command (its own σs; i_inj 0, α_MLR 1, θ_MLR 0).
+        threads: how many threads :meth:`advance` splits a batch of at least :data:`PARALLEL_MIN_ROWS` rows over
+            (default: every core the process may use, :func:`available_cores`; 1 = the calling thread only). The
+            results do not depend on it (bit for bit).
     """
 
     def __init__(self, config: LoopConfig | None = None, body_params: Gait2deParams | None = None,
@@ -114,6 +132,14 @@ class ClosedLoop:
         self._fresh: LoopState | None = None  # the initial state of one loop, computed on first reset
         self._run, self._run1 = loop_kernels(type(self.body.handle))  # (bit-identical; run1: scalar code for one)
         self.kernels = (self._run, self._run1)  # (batched, one env): the compiled loops advance() calls
+        self._run_rows = kernel_for(K.loop_run_rows, type(self.body.handle))  # (a row range, without the GIL)
+        self.threads = available_cores()
+        self._pool: ThreadPoolExecutor | None = None
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_pool"] = None  # (threads are not pickled; a copy starts its own on first use)
+        return state
 
     # ------------------------------------------------------------------------------------------------------------
     def with_body_params(self, params: Gait2deParams) -> ClosedLoop:
@@ -211,13 +237,32 @@ class ClosedLoop:
         Raises:
             ValueError: a sensory delay outside [0, HIST_LEN) substeps (the delay line would wrap around).
         """
-        run = self._run1 if state.y.shape[0] == 1 else self._run
-        bad = run(self.body.handle, state, np.ascontiguousarray(packed_commands), self.network, mods, self.h, nsub)
+        n = state.y.shape[0]
+        cmd = np.ascontiguousarray(packed_commands)
+        if n >= PARALLEL_MIN_ROWS and self.threads > 1:
+            bad = self._advance_threads(state, cmd, mods, nsub)
+        else:
+            run = self._run1 if n == 1 else self._run
+            bad = run(self.body.handle, state, cmd, self.network, mods, self.h, nsub)
         if bad >= 0:
             raise ValueError(
                 f"sensor_delay: expected 0..{HIST_LEN - 1} substeps ({(HIST_LEN - 1) * self.h:g} s), "
                 f"got {mods.sensor_delay[bad]} (env {bad}); nothing was advanced"
             )
+
+    def _advance_threads(self, state: LoopState, cmd: np.ndarray, mods: LoopModifiers, nsub: int) -> int:
+        """:meth:`advance` of a batch split into :attr:`threads` contiguous row ranges (whole blocks of LANES rows),
+        one thread each; bit-identical to one call over all rows."""
+        n = state.y.shape[0]
+        blocks = -(-n // K.LANES)
+        k = min(self.threads, blocks)
+        edges = [min(n, K.LANES * (blocks * j // k)) for j in range(k + 1)]
+        if self._pool is None or self._pool._max_workers < k:
+            self._pool = ThreadPoolExecutor(max_workers=k, thread_name_prefix="nms_gym-loop")
+        args = (self.body.handle, state, cmd, self.network, mods, self.h, nsub)
+        futures = [self._pool.submit(self._run_rows, *args, edges[j], edges[j + 1]) for j in range(k)]
+        results = [f.result() for f in futures]  # (the delay check is the same in each: all pass or all fail)
+        return max(results)
 
     # ------------------------------------------------------------------------------------------------------------
     def simulate(

@@ -37,7 +37,7 @@ metrics of :func:`nms_gym.gait.gait_metrics` over the strides after ``metrics_se
 length, cadence, stride-time CV, swing and double support %, hip ROM, knee peak flexion, GRF peaks, correlations
 with result21), the ankle's plantarflexion at toe-off and the knee's flexion at heel strike, the time walked, and
 the aid's shares: its positive work per second, its vertical impulse in % of the body weight's, its net horizontal
-impulse per second and the RMS of its pitch moment.
+impulse per second and the RMS of its pitch moment; and the muscles' mean squared excitation (effort).
 """
 
 from __future__ import annotations
@@ -81,9 +81,10 @@ MAX_INITIAL_NOISE_RAD = 0.2
 _NON_FOOT = tuple(layout.STICK_NAMES.index(n) for n in ("TrunkCM", "Hip", "RKnee", "RAnkle", "LKnee", "LAnkle"))
 _NON_FOOT_ROWS = np.array([O_STICK + 2 * k + 1 for k in _NON_FOOT], dtype=np.int64)  # their heights' output rows
 _CONTACT_CHECK_HIP_M = 0.95  # m: only a hip lower than this can bring a knee or ankle to the ground [design]
-# the episode trace's columns: q (9), GRF (6: R Fx, Fy, Mz, L Fx, Fy, Mz), the aid's F_x, F_y, M_θ and power
-TR_Q, TR_GRF, TR_AID = 0, 9, 15
-N_TRACE = 19
+# the episode trace's columns: q (9), GRF (6: R Fx, Fy, Mz, L Fx, Fy, Mz), the aid's F_x, F_y, M_θ and power, the
+# muscles' mean squared excitation
+TR_Q, TR_GRF, TR_AID, TR_EFFORT = 0, 9, 15, 19
+N_TRACE = 20
 TERMINATIONS = ("trunk_toppled_backward", "trunk_toppled_forward", "hip_below_min_height", "non_foot_ground_contact",
                 "runaway_speed", "muscle_domain_exit")  # fmt: skip
 REWARD_TERMS = ("reward_speed", "reward_alive", "reward_effort", "reward_aid_work", "reward_aid_force",
@@ -256,10 +257,11 @@ def _evaluate(ks, y, u, i):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _record(ks, y, i, k):
+def _record(ks, y, i, k, effort):
     """Row ``i``'s trace entry ``k`` (clipped to the capacity)."""
     tr = ks.trace
     k = min(k, tr.shape[1] - 1)
+    tr[i, k, TR_EFFORT] = effort
     for j in range(9):
         tr[i, k, TR_Q + j] = y[i, j]
     for j in range(6):
@@ -284,11 +286,11 @@ def _step(ks, st, action, prev_action, steps, terms, code):
             ks.change_time[i] = np.inf
         ks.v_est[i] += ks.alpha * (y[i, 9] - ks.v_est[i])
         low = _evaluate(ks, y, u, i)
-        _record(ks, y, i, steps[i])
         vt = ks.target[i]
         eff = 0.0
         for j in range(nu):
             eff += u[i, j] ** 2
+        _record(ks, y, i, steps[i], eff / nu)
         sm = 0.0
         for j in range(na):
             sm += (action[i, j] - prev_action[i, j]) ** 2
@@ -447,6 +449,7 @@ class WalkTask(Task):
         tr[rows, 0, TR_Q : TR_Q + 9] = x[:, : layout.NDOF]
         tr[rows, 0, TR_GRF : TR_GRF + 6] = ks.grf[rows]
         tr[rows, 0, TR_AID : TR_AID + 4] = ks.aidq[rows]
+        tr[rows, 0, TR_EFFORT] = 0.0
 
     def before_step(self, max_steps: int) -> None:
         """Grow the episode trace so that step ``max_steps`` fits."""
@@ -494,7 +497,8 @@ class WalkTask(Task):
         }
 
     def trace(self, row: int, steps: int) -> np.ndarray:
-        """(steps + 1, N_TRACE) the row's episode trace: q (9), GRF (6), the aid's F_x, F_y, M_θ and power."""
+        """(steps + 1, N_TRACE) the row's episode trace: q (9), GRF (6), the aid's F_x, F_y, M_θ and power, the mean
+    squared excitation."""
         return self.kernel_state.trace[row, : steps + 1]
 
     def failure_message(self, row: int, state: LoopState) -> str:
@@ -517,7 +521,7 @@ EPISODE_METRIC_NAMES = (
     "swing_pct", "double_support_pct", "hip_rom_deg", "knee_peak_flexion_deg", "ankle_plantarflexion_toe_off_deg",
     "knee_flexion_heel_strike_deg", "grf_first_peak_bw", "grf_second_peak_bw", "corr_hip", "corr_knee", "corr_ankle",
     "n_strides", "aid_positive_work_j_per_s", "aid_net_work_j_per_s", "harness_impulse_pct_bw",
-    "guidance_impulse_n_s_per_s", "pitch_moment_rms_n_m",
+    "guidance_impulse_n_s_per_s", "pitch_moment_rms_n_m", "effort_mean_u2",
 )  # fmt: skip
 """The episode metrics of the walking task (the last info's ``clinical_<name>``)."""
 
@@ -560,4 +564,5 @@ def walk_trace_metrics(trace: np.ndarray, dt: float, settle_s: float, body_mass:
         out["harness_impulse_pct_bw"] = float(100.0 * np.trapezoid(fy, tt) / (body_weight * span))
         out["guidance_impulse_n_s_per_s"] = float(np.trapezoid(fx, tt) / span)
         out["pitch_moment_rms_n_m"] = float(np.sqrt(np.mean(mz**2)))
+        out["effort_mean_u2"] = float(np.mean(tr[1:, TR_EFFORT]) if tr.shape[0] > 1 else np.nan)
     return out

@@ -2,7 +2,7 @@
 run for 60 s (3000 steps) at several aid levels in one native vector env; the lowest aid at which any constant
 walks 60 s, and the returns the agents are compared with.
 
-    .venv/bin/python research/walk_env/constant_commands.py [--aids 0.35 0.3 0.25] [--out research/walk_env/constant.json]
+    .venv/bin/python research/walk_env/constant_commands.py [--aids 0.35 0.3 0.25] [--out constant.json]
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ STEPS = 3000
 def run(aid: float, actions: np.ndarray, steps: int = STEPS) -> dict:
     n = actions.shape[0]
     venv = gym.make_vec("nms_gym/Walk-v0", num_envs=n, vectorization_mode="vector_entry_point",
-                        autoreset_mode="Disabled", max_episode_steps=steps, aid=aid)  # fmt: skip
+                        max_episode_steps=steps, aid=aid)  # fmt: skip
     venv.reset(seed=0)
     alive = np.ones(n, dtype=bool)
     ret = np.zeros(n)
@@ -43,10 +43,8 @@ def run(aid: float, actions: np.ndarray, steps: int = STEPS) -> dict:
             speed[i] = info["clinical_speed_m_s"][i]
             reason[i] = str(info["termination"][i]) if term[i] else "time_limit"
         alive &= ~ended
-        if not alive.any():
+        if not alive.any():  # (an ended row autoresets and runs on: ignored from its end)
             break
-        if ended.any():  # (Disabled autoreset: ended rows must be reset before they step again; reset, then ignore)
-            venv.reset(options={"reset_mask": ended})
     return {"return": ret, "length": length, "speed": speed, "reason": reason}
 
 
@@ -61,10 +59,12 @@ def main() -> None:
         r = run(aid, grid)
         walked = r["length"] >= STEPS
         best = int(np.argmax(r["return"]))
-        print(f"aid {aid:.2f}: {int(walked.sum())}/{len(grid)} constants walk 60 s; best return {r['return'][best]:.1f} "
-              f"(action {grid[best].round(3).tolist()}, {r['length'][best] * 0.02:.1f} s, speed {r['speed'][best]:.3f})")
+        print(f"aid {aid:.2f}: {int(walked.sum())}/{len(grid)} constants walk 60 s; best return "
+              f"{r['return'][best]:.1f} (action {grid[best].round(3).tolist()}, {r['length'][best] * 0.02:.1f} s, "
+              f"speed {r['speed'][best]:.3f})")  # fmt: skip
         out["aids"][str(aid)] = {"walked": int(walked.sum()), "best_action": grid[best].tolist(),
-                                 "best_return": float(r["return"][best]), "best_length_s": float(r["length"][best] * 0.02),
+                                 "best_return": float(r["return"][best]),
+                                 "best_length_s": float(r["length"][best] * 0.02),
                                  "lengths_s": (r["length"] * 0.02).tolist(), "returns": r["return"].tolist(),
                                  "reasons": r["reason"]}  # fmt: skip
     if args.out:
