@@ -173,7 +173,8 @@ def _engine(exp: WalkExperiment, cfg: LoopConfig):
     level = exp.aid if exp.aid is not None else (0.0 if cfg.aid is None else cfg.aid.aid)
     if cfg.aid is None and level > 0:  # (config() has said so already)
         raise ValueError(f"WalkExperiment.aid: the network {exp.network!r} has no [aid] table to scale")
-    return Engine(1, EngineConfig("walk", exp.sample_dt, task_params={"network": exp.network, "aid": float(level)},
+    params = {"network": exp.network, "aid": float(level), "initial_noise": 0.0}  # (result21's start exactly)
+    return Engine(1, EngineConfig("walk", exp.sample_dt, task_params=params,
                                   episode_steps=round(exp.duration_s / exp.sample_dt)))  # fmt: skip
 
 

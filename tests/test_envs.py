@@ -58,7 +58,7 @@ def _rollout(env, seed, n, rng_seed=0):
     return out
 
 
-@pytest.mark.parametrize("env_id", ["nms_gym/HipSwing-v1", "nms_gym/HipSwing-PD-severe-v1"])
+@pytest.mark.parametrize("env_id", ["nms_gym/HipSwing-v1", "nms_gym/HipSwing-PD-severe-v1", "nms_gym/Walk-v0"])
 def test_seeded_determinism(env_id):
     a = _rollout(gym.make(env_id), 123, 60)
     b = _rollout(gym.make(env_id), 123, 60)
@@ -69,8 +69,10 @@ def test_seeded_determinism(env_id):
     assert not np.array_equal(a[0][0], c[0][0])  # a different seed gives a different episode
 
 
-def test_pickle_round_trip_continues_identically():
-    env = gym.make("nms_gym/HipSwing-PD-moderate-v1")
+@pytest.mark.parametrize(("env_id", "kwargs"), [("nms_gym/HipSwing-PD-moderate-v1", {}),
+                                               ("nms_gym/Walk-v0", {"push_force_n": 100.0, "push_interval_s": 0.5})])
+def test_pickle_round_trip_continues_identically(env_id, kwargs):
+    env = gym.make(env_id, **kwargs)
     env.reset(seed=5)
     for _ in range(30):
         env.step(CONSTANT)
@@ -214,6 +216,26 @@ def test_rgb_array_render():
     assert env.metadata["render_fps"] == 50
     env.close()
     env.close()
+
+
+def test_the_walker_is_rendered_with_the_camera_on_the_trunk_and_the_ground():
+    env = gym.make("nms_gym/Walk-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    neutral = env.unwrapped.engine.task.command.neutral_action.astype(np.float32)
+    frames = []
+    for k in range(150):  # 3 s: the walker moves about 3.4 m, more than the 2.4-m wide window
+        env.step(neutral)
+        if k % 50 == 49:
+            frames.append(env.render())
+    hip_x = env.unwrapped.engine.state.y[0, 0]
+    assert hip_x > 2.5
+    for f in frames:
+        dark = (f.astype(int).sum(axis=2) < 300)  # the figure's dark segments
+        cols = np.flatnonzero(dark[:400].any(axis=0))
+        assert cols.size and 120 < cols.mean() < 360, "the figure stays in the middle: the camera follows"
+        ground = f[440:480]  # the ground band at the bottom: drawn, and its tick marks scroll with the motion
+        assert ground.std() > 5
+    assert not np.array_equal(frames[0][440:], frames[-1][440:])
 
 
 @pytest.mark.slow

@@ -80,8 +80,9 @@ def test_native_equals_sync_vector_env_bit_for_bit(case, mode):
         assert "final_info" not in info_n
 
 
-def test_disabled_mode_needs_masked_resets_and_equals_sync():
-    native, sync = _pair("nms_gym/HipSwing-v1", AutoresetMode.DISABLED, limit=30)
+@pytest.mark.parametrize(("env_id", "kwargs"), [("nms_gym/HipSwing-v1", {}), ("nms_gym/Walk-v0", {"aid": 0.3})])
+def test_disabled_mode_needs_masked_resets_and_equals_sync(env_id, kwargs):
+    native, sync = _pair(env_id, AutoresetMode.DISABLED, limit=30, **kwargs)
     _assert_same(native.reset(seed=3), sync.reset(seed=3), "reset")
     rng = np.random.default_rng(2)
     for k in range(70):

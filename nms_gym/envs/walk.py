@@ -151,7 +151,8 @@ def _doc() -> str:
     ## Starting State
     result21's first node (right heel strike at 1.1 m/s: hip, trunk and joint angles and speeds), muscles in
     isometric equilibrium at zero activation, the CPGs at rest with phase-setting start pulses (right leg in stance,
-    left in swing); ``initial_noise`` rad of uniform noise on the six joint angles (0 by default). The target speed
+    left in swing); ``initial_noise`` rad of uniform noise on the six joint angles ({p.initial_noise:g} by
+    default). The target speed
     is drawn from ``target_speed`` (a speed or [low, high]); with probability ``speed_change_probability`` it is
     redrawn once at a time in [{p.speed_change_time_range[0]:g}, {p.speed_change_time_range[1]:g}] s. All randomness
     comes from ``reset(seed=...)``; ``reset(options={{"aid": a}})`` sets the aid's level for this and the following
@@ -179,7 +180,7 @@ def _doc() -> str:
     | ``control_dt`` | 0.02 | control period (s); a multiple of the substep |
     | ``substep`` | None | integrator substep (s); None = the network's 1 ms |
     | ``impairments`` | None | PD profile name, a path, or a list (``nms_gym.impairments``) |
-    | ``initial_noise`` | None | rad, half-width of the initial joint perturbation; None = the task file's 0 |
+    | ``initial_noise`` | None | rad, half-width of the initial joint noise; None = the task file's {p.initial_noise:g} |
     | ``episode_steps`` | 1000 | the episode length the env assumes for the last step's metrics (see HipSwing-v1) |
     | ``render_mode`` | None | ``"rgb_array"`` (480×480 stick figure, camera on the hip, ground drawn), ``"human"`` |
     | ``upper_controller`` | None | ``"agent"`` or ``"bg"``: the basal ganglia between the agent and the CPGs |
