@@ -21,7 +21,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/nms-gym demo --out demo_out
-	$(BIN)/python agents/train.py configs/agents/ppo_demo.toml --out demo_out/training --force
+	$(BIN)/python agents/train.py configs/agents/ppo_walk_demo.toml --out demo_out/walk_training --force --no-progress-bar
 
 test: $(STAMP)
 	$(BIN)/ruff check .

@@ -180,7 +180,7 @@ def _doc() -> str:
     | ``control_dt`` | 0.02 | control period (s); a multiple of the substep |
     | ``substep`` | None | integrator substep (s); None = the network's 1 ms |
     | ``impairments`` | None | PD profile name, a path, or a list (``nms_gym.impairments``) |
-    | ``initial_noise`` | None | rad, half-width of the initial joint noise; None = the task file's {p.initial_noise:g} |
+    | ``initial_noise`` | None | rad, initial joint noise (half-width); None = the file's {p.initial_noise:g} |
     | ``episode_steps`` | 1000 | the episode length the env assumes for the last step's metrics (see HipSwing-v1) |
     | ``render_mode`` | None | ``"rgb_array"`` (480×480 stick figure, camera on the hip, ground drawn), ``"human"`` |
     | ``upper_controller`` | None | ``"agent"`` or ``"bg"``: the basal ganglia between the agent and the CPGs |
