@@ -476,6 +476,7 @@ class Engine:
         self.obs = np.empty(self._obs_shape, dtype=np.float32)  # a fresh array per step: callers keep views
         if self.task.upper_inputs:
             self.task.take_upper_outputs(self.upper.outputs())
+        self.task.prepare_step(st)
         self._after_loop(self.task.kernel_state, st, task_action, self.prev_action, self.steps, self._terms, self.code,
                          self.obs)  # fmt: skip
         if self._upper_obs:

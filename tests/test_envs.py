@@ -203,6 +203,12 @@ def test_bad_actions_and_arguments():
         HipSwingV1Env(control_dt="0.02")
     with pytest.raises(ValueError, match="substep"):
         HipSwingV1Env(substep=-1.0)
+    with pytest.raises(ValueError, match="network: 'walk' is a free body"):  # no fall check in the hip swing
+        HipSwingV1Env(task={"network": "walk"})
+    with pytest.raises(ValueError, match="network: 'walk' is a free body"):
+        gym.make("nms_gym/DBS-v0", task={"network": "walk"})
+    with pytest.raises(gym.error.ResetNeeded, match="reset"):  # the raw env, as the vector env
+        HipSwingV1Env().step(np.zeros(4, dtype=np.float32))
 
 
 def test_rgb_array_render():

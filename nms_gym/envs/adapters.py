@@ -135,6 +135,7 @@ class NmsEnv(gym.Env):
         self._headless = False
         self.last_frame: np.ndarray | None = None
         self._episode_end = episode_steps  # the step whose info carries the episode metrics (see reset)
+        self._was_reset = False
 
     @property
     def engine(self) -> Engine:
@@ -155,9 +156,12 @@ class NmsEnv(gym.Env):
         limit = _time_limit(self)
         self._episode_end = limit if limit is not None else self._cfg.episode_steps
         self._engine.reset_rows(np.array([0]), [self.np_random], aid=aid)
+        self._was_reset = True
         return self._engine.observation()[0], self._engine.info_row(0)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if not self._was_reset:
+            raise gym.error.ResetNeeded("step: call reset() before the first step (as the vector env requires)")
         a = as_action(action, self.action_space.shape)
         terms, reward, code = self._engine.advance(a[None, :])  # validates finiteness
         info = self._engine.info_row(0, terms)

@@ -250,6 +250,12 @@ class ClosedLoop:
                 f"got {mods.sensor_delay[bad]} (env {bad}); nothing was advanced"
             )
 
+    def thread_pool(self, k: int) -> ThreadPoolExecutor:
+        """The loop's pool of at least ``k`` worker threads (made on first use; tasks run their row ranges on it)."""
+        if self._pool is None or self._pool._max_workers < k:
+            self._pool = ThreadPoolExecutor(max_workers=k, thread_name_prefix="nms_gym-loop")
+        return self._pool
+
     def _advance_threads(self, state: LoopState, cmd: np.ndarray, mods: LoopModifiers, nsub: int) -> int:
         """:meth:`advance` of a batch split into :attr:`threads` contiguous row ranges (whole blocks of LANES rows),
         one thread each; bit-identical to one call over all rows."""
@@ -257,10 +263,9 @@ class ClosedLoop:
         blocks = -(-n // K.LANES)
         k = min(self.threads, blocks)
         edges = [min(n, K.LANES * (blocks * j // k)) for j in range(k + 1)]
-        if self._pool is None or self._pool._max_workers < k:
-            self._pool = ThreadPoolExecutor(max_workers=k, thread_name_prefix="nms_gym-loop")
+        pool = self.thread_pool(k)
         args = (self.body.handle, state, cmd, self.network, mods, self.h, nsub)
-        futures = [self._pool.submit(self._run_rows, *args, edges[j], edges[j + 1]) for j in range(k)]
+        futures = [pool.submit(self._run_rows, *args, edges[j], edges[j + 1]) for j in range(k)]
         results = [f.result() for f in futures]  # (the delay check is the same in each: all pass or all fail)
         return max(results)
 

@@ -18,6 +18,10 @@ import numpy as np
 from ..metrics import clinical_metrics
 
 
+PREALLOCATED_STEPS = 10_000
+"""Control steps of an episode trace allocated up front at most (200 s at 20 ms); a longer episode grows it."""
+
+
 @nb.njit(cache=True, error_model="numpy")
 def update_swing(i, angle, t, dt, alpha, hist, pos, filled, mean, prev, last_cross, period_est, amp_est, fallback):
     """Update row ``i``'s estimates with the angle (rad) at the end of the control step ending at time ``t`` (s).
@@ -58,7 +62,7 @@ def swing_arrays(n: int, control_dt: float, mean_tau: float, history_s: float, e
     episode ``trace``, sized to ``episode_steps`` (else ``trace_chunk``) control steps; :func:`reset_swing` starts
     them."""
     history = math.ceil(history_s / control_dt) + 2
-    capacity = (episode_steps if episode_steps else trace_chunk) + 1
+    capacity = (min(episode_steps, PREALLOCATED_STEPS) if episode_steps else trace_chunk) + 1
     return {
         "dt": float(control_dt),
         "alpha": control_dt / max(mean_tau, control_dt),

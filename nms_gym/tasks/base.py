@@ -379,6 +379,10 @@ class Task(abc.ABC):
     def observe(self, state: LoopState, prev_action: np.ndarray, out: np.ndarray) -> None:
         """Write the (n, n_obs) float32 observations into ``out`` (calls the compiled observe kernel)."""
 
+    def prepare_step(self, state: LoopState) -> None:  # noqa: B027 (an optional hook: not abstract)
+        """Called after the loop's control step, before the step kernel (e.g. to evaluate per-row quantities in the
+        loop's threads); default nothing."""
+
     def aid_levels(self) -> np.ndarray | None:
         """(n,) the rows' equilibrium-aid levels (an array the engine writes a reset's ``aid`` into and copies into
         the loop's aid gain), or None (default: the task has no per-row aid; the network's aid acts as it is)."""

@@ -209,7 +209,11 @@ class DBSTask(Task):
 
     @classmethod
     def loop_config(cls, params: DBSParams) -> LoopConfig:
-        return LoopConfig.packaged(params.network)
+        cfg = LoopConfig.packaged(params.network)
+        if cfg.fixed_trunk is None:
+            raise ConfigError(f"network: {params.network!r} is a free body (a walking network): this task scores a "
+                              "held-trunk hip swing and has no fall check; walk with nms_gym/Walk-v0")
+        return cfg
 
     def __init__(self, params: DBSParams, loop, n: int, control_dt: float, episode_steps: int | None = None):
         super().__init__(params, loop, n, control_dt, episode_steps)

@@ -61,6 +61,8 @@ from ..body.aid import aid_trunk_loads, pack_aid
 from ..body.kernels import NJD, NOUT, O_GRF, O_STICK, dyn_one
 from ..gait import GaitRecording, detect_events, gait_metrics, gait_reference
 from ..loop import LoopConfig, LoopState
+from ..loop.closed_loop import PARALLEL_MIN_ROWS
+from ._swing import PREALLOCATED_STEPS
 from ..neural.command import COMMAND
 from .base import (
     COMMAND_MODES,
@@ -220,24 +222,35 @@ class WalkKernelState(KernelStruct):
         rg_rows: (n_cpg,) int64 first state row of each CPG.
         grf: (n, 6) the ground reaction at the last step (N). aidq: (n, 4) the aid's F_x, F_y, M_θ, power.
         xs, us, ms, out, jd: one body evaluation's scratch. trace: (n, capacity, N_TRACE) the episode's trace.
-        obs_row: (n_obs,) one observation row's scratch.
+        obs_row: (n_obs,) one observation row's scratch. low: (n,) the lowest non-foot point's height (m; inf when
+            the hip is too high for one to reach the ground). prepared: (1,) int64, 1 when :meth:`WalkTask.prepare_step`
+            has evaluated every row's body for this step (in threads), 0 when the step kernel does it.
     """
 
     _fields = ("dt", "alpha", "target", "target_next", "change_time", "v_est", "aid", "aid_pack", "P", "bw",
                "weights", "limits", "rg_rows", "grf", "aidq", "xs", "us", "ms", "out", "jd", "trace", "obs_row",
-               "obs_scale", "obs_low", "obs_high")  # fmt: skip
+               "obs_scale", "obs_low", "obs_high", "low", "prepared")  # fmt: skip
+
+
+@nb.njit(cache=True, error_model="numpy", nogil=True)
+def _evaluate_rows(ks, y, u, first, stop):
+    """:func:`_evaluate` of rows ``first .. stop - 1`` with scratch of its own (threads may run disjoint ranges)."""
+    xs, us, ms = np.empty(layout.NSTATES), np.empty(layout.NMUS), np.zeros(layout.NDOF)
+    out, jd = np.empty(NOUT), np.empty(NJD)
+    for i in range(first, stop):
+        ks.low[i] = _evaluate(ks, y, u, i, xs, us, ms, out, jd)
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _evaluate(ks, y, u, i):
-    """Row ``i``'s body evaluation at its state: GRF and the aid's loads into ``ks.grf`` / ``ks.aidq``; returns the
-    lowest height of a non-foot point (m; inf when the hip is too high for any to reach the ground)."""
-    xs, us, out = ks.xs, ks.us, ks.out
+def _evaluate(ks, y, u, i, xs, us, ms, out, jd):
+    """Row ``i``'s body evaluation at its state (scratch ``xs, us, ms, out, jd``): GRF and the aid's loads into
+    ``ks.grf`` / ``ks.aidq``; returns the lowest height of a non-foot point (m; inf when the hip is too high for any to
+    reach the ground)."""
     for k in range(xs.shape[0]):
         xs[k] = y[i, k]
     for k in range(us.shape[0]):
         us[k] = u[i, k]
-    dyn_one(xs, us, ks.ms, False, ks.P, out, ks.jd, False)
+    dyn_one(xs, us, ms, False, ks.P, out, jd, False)
     for k in range(6):
         ks.grf[i, k] = out[O_GRF + k]
     g = ks.aid[i]
@@ -285,7 +298,7 @@ def _step(ks, st, action, prev_action, steps, terms, code):
             ks.target[i] = ks.target_next[i]
             ks.change_time[i] = np.inf
         ks.v_est[i] += ks.alpha * (y[i, 9] - ks.v_est[i])
-        low = _evaluate(ks, y, u, i)
+        low = ks.low[i] if ks.prepared[0] else _evaluate(ks, y, u, i, ks.xs, ks.us, ks.ms, ks.out, ks.jd)
         vt = ks.target[i]
         eff = 0.0
         for j in range(nu):
@@ -393,7 +406,7 @@ class WalkTask(Task):
         self.observations = walk_observations(tuple(c.name for c in loop.config.cpgs), self.action_names)
         scale, low, high = observation_bounds(self.observations)
         p = params
-        cap = (episode_steps if episode_steps else TRACE_CHUNK) + 1
+        cap = (min(episode_steps, PREALLOCATED_STEPS) if episode_steps else TRACE_CHUNK) + 1
         bp = loop.body.params
         aid_pack = pack_aid(loop.body.aid, bp) if self.has_aid else np.zeros(10)
         self.kernel_state = WalkKernelState(
@@ -408,7 +421,7 @@ class WalkTask(Task):
             grf=np.zeros((n, 6)), aidq=np.zeros((n, 4)), xs=np.zeros(layout.NSTATES), us=np.zeros(layout.NMUS),
             ms=np.zeros(layout.NDOF), out=np.zeros(NOUT), jd=np.zeros(NJD), trace=np.zeros((n, cap, N_TRACE)),
             obs_row=np.zeros(len(self.observations)), obs_scale=scale, obs_low=low.astype(np.float64),
-            obs_high=high.astype(np.float64),
+            obs_high=high.astype(np.float64), low=np.full(n, np.inf), prepared=np.zeros(1, dtype=np.int64),
         )  # fmt: skip
         self.step_capacity = cap - 1
 
@@ -460,6 +473,22 @@ class WalkTask(Task):
             grown[:, : cap + 1] = ks.trace
             self.kernel_state = ks._replace(trace=grown)
             self.step_capacity = cap + TRACE_CHUNK
+
+    def prepare_step(self, state: LoopState) -> None:
+        """Evaluate every row's body (ground reaction, stick points, the aid's loads) in the loop's threads when the
+        batch is split over them (:attr:`~nms_gym.loop.ClosedLoop.threads`); otherwise the step kernel does it."""
+        ks = self.kernel_state
+        n = self.n
+        threads = min(self.loop.threads, -(-n // 64))
+        if n < PARALLEL_MIN_ROWS or threads < 2:
+            ks.prepared[0] = 0
+            return
+        edges = [n * j // threads for j in range(threads + 1)]
+        pool = self.loop.thread_pool(threads)
+        futures = [pool.submit(_evaluate_rows, ks, state.y, state.u, edges[j], edges[j + 1]) for j in range(threads)]
+        for f in futures:
+            f.result()
+        ks.prepared[0] = 1
 
     def observe(self, state: LoopState, prev_action: np.ndarray, out: np.ndarray) -> None:
         _observe(self.kernel_state, state, prev_action, out)
