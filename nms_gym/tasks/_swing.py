@@ -17,7 +17,6 @@ import numpy as np
 
 from ..metrics import clinical_metrics
 
-
 PREALLOCATED_STEPS = 10_000
 """Control steps of an episode trace allocated up front at most (200 s at 20 ms); a longer episode grows it."""
 

@@ -62,8 +62,8 @@ from ..body.kernels import NJD, NOUT, O_GRF, O_STICK, dyn_one
 from ..gait import GaitRecording, detect_events, gait_metrics, gait_reference
 from ..loop import LoopConfig, LoopState
 from ..loop.closed_loop import PARALLEL_MIN_ROWS
-from ._swing import PREALLOCATED_STEPS
 from ..neural.command import COMMAND
+from ._swing import PREALLOCATED_STEPS
 from .base import (
     COMMAND_MODES,
     ObsEntry,
