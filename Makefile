@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-rllib lint bench figures walk results clean clean-cache venv-myosuite
+.PHONY: demo test test-rllib lint bench figures walk results walk-results clean clean-cache venv-myosuite
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -79,6 +79,17 @@ results: $(STAMP)
 	    --no-progress-bar --set seed=$$s --set env_id=\"nms_gym/HipSwing-PD-moderate-v1\" --set total_timesteps=1000000 \
 	    --set eval_freq=100000 || exit 1; done
 	$(BIN)/python agents/results.py runs --out docs/results
+
+# The README's Walk-v0 agents: PPO shared / per-leg, 3 seeds x 3 M steps (about 10.5 min each, two at a time on 2
+# cores), then the 60-s evaluations at aid 0.3-0 (docs/walk_agents)
+walk-results: $(STAMP)
+	for cfg in ppo_walk ppo_walk_per_leg; do for s in $(SEEDS); do \
+	  $(BIN)/python agents/train.py configs/agents/$$cfg.toml --out runs/walk3m/$$cfg/seed$$s --force --no-progress-bar \
+	    --set seed=$$s --set total_timesteps=3000000 --set eval_freq=200000 || exit 1; done; done
+	$(BIN)/python agents/walk_results.py runs/walk3m/ppo_walk runs/walk3m/ppo_walk_per_leg --out docs/walk_agents \
+	  --aids 0.3 0.25 0.2 0.15
+	$(BIN)/python agents/walk_results.py runs/walk3m/ppo_walk_per_leg runs/walk3m/ppo_walk --out docs/walk_agents/low_aid \
+	  --aids 0.1 0.05 0.0
 
 clean: clean-cache
 	rm -rf $(VENV) $(RLLIB_VENV) $(MYO_VENV) demo_out .pytest_cache .ruff_cache
