@@ -9,10 +9,16 @@ impairments (:mod:`nms_gym.impairments`); it holds no model equations and no tas
    (:mod:`nms_gym.upper`, ``upper_controller="bg"``), mapped to the controller's inputs (cortical drive, or a
    stimulator), whose output becomes the command;
 2. the impairments perturb the commands and the loop modifiers (Python, only when there are impairments);
-3. the closed loop integrates the control step (compiled);
-4. one compiled call marks rows whose state became non-finite (termination code ``NUMERICAL_FAILURE``), runs the
-   task's step kernel (estimates, reward terms, its own termination codes; :func:`nms_gym.tasks.task_step`), keeps
-   the action for the next step and writes the observations (:func:`nms_gym.tasks.task_observe`).
+3. the closed loop integrates the control step (compiled; a large batch over the cores in row ranges), split at the
+   substeps of any pushes on the trunk (:meth:`Engine.schedule_push`, :class:`RandomPushes`: impulses, a
+   perturbation of any free-body task);
+4. the task's optional Python hook (:meth:`~nms_gym.tasks.Task.prepare_step`), then one compiled call marks rows
+   whose state became non-finite (termination code ``NUMERICAL_FAILURE``), runs the task's step kernel (estimates,
+   reward terms, its own termination codes; :func:`nms_gym.tasks.task_step`), sums the reward terms into the reward,
+   keeps the action for the next step and writes the observations (:func:`nms_gym.tasks.task_observe`).
+
+A task on a network with an equilibrium aid has a per-row aid level (:meth:`~nms_gym.tasks.Task.aid_levels`), set by
+``reset_rows(..., aid=)`` or :meth:`Engine.set_next_aid` and applied as the loop's per-row aid gain.
 
 Randomness: one ``numpy.random.Generator`` per row, used only when that row is reset, so a batch of ``n`` rows
 seeded ``s, s+1, …`` is bit for bit the same as ``n`` single envs with those seeds.
