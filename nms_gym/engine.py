@@ -479,6 +479,7 @@ class Engine:
                 self.loop.body.apply_impulse(st.y[row, : layout.NSTATES], impulse)
             self.loop.advance(st, self.cmd, self.mods, self.nsub - done)
             st.status[:] = np.where(failed > 0, failed, np.where(st.status > 0, st.status + done, 0))
+        last_obs = self.obs
         self.obs = np.empty(self._obs_shape, dtype=np.float32)  # a fresh array per step: callers keep views
         if self.task.upper_inputs:
             self.task.take_upper_outputs(self.upper.outputs())
@@ -487,7 +488,23 @@ class Engine:
                          self.obs)  # fmt: skip
         if self._upper_obs:
             self.upper.observe(self.obs[:, self._n_task_obs :])
+        failed = self.code == NUMERICAL_FAILURE
+        if failed.any():
+            self._finite_failed_rows(np.flatnonzero(failed), last_obs)
         return self._term_views, self._terms[:, -1], self.code
+
+    def _finite_failed_rows(self, rows: np.ndarray, last_obs: np.ndarray) -> None:
+        """Rows whose state failed end with a finite, in-bounds observation — their last valid one where the new one
+        is not finite — and finite reward terms (a non-finite term counts 0)."""
+        obs = self.obs[rows]
+        bad = ~np.isfinite(obs)
+        if bad.any():
+            self.obs[rows] = np.where(bad, last_obs[rows], obs)
+        terms = self._terms[rows, :-1]
+        if not np.all(np.isfinite(terms)):
+            terms = np.where(np.isfinite(terms), terms, 0.0)
+            self._terms[rows, :-1] = terms
+            self._terms[rows, -1] = terms.sum(axis=1)
 
     def _through_upper(self, action: np.ndarray) -> np.ndarray:
         """The upper controller's step: the clipped action → its inputs → the CPG command of every CPG (written into

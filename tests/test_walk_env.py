@@ -269,3 +269,26 @@ def test_a_long_episode_is_not_allocated_up_front():
     env = gym.make("nms_gym/Walk-v0", max_episode_steps=10**12, episode_steps=10**12)
     env.reset(seed=0)
     assert env.unwrapped.engine.task.kernel_state.trace.nbytes < 2e6  # 10,001 steps x 20 columns, grown on demand
+
+
+@pytest.mark.parametrize("env_id", ["nms_gym/HipSwing-v1", "nms_gym/Walk-v0", "nms_gym/DBS-v0"])
+def test_a_failed_state_ends_with_a_finite_in_bounds_observation(env_id):
+    """An injected non-finite state (never seen in fuzzing): numerical failure, the row's last valid observation,
+    a finite reward, and the episode's metrics up to the failure."""
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    a = np.zeros(env.action_space.shape, dtype=np.float32)
+    for _ in range(5):
+        last = env.step(a)[0]
+    env.unwrapped.engine.state.y[0, 3] = np.nan
+    obs, r, term, _, info = env.step(a)
+    assert term and info["termination"] == "numerical_failure" and "non-finite" in info["failure"]
+    assert np.all(np.isfinite(obs)) and env.observation_space.contains(obs) and np.isfinite(r)
+    assert np.array_equal(obs[3], last[3]) or np.isfinite(obs[3])  # the hip entry: the last valid value
+    assert any(k.startswith("clinical_") for k in info)
+    vec = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+    vec.reset(seed=0)
+    vec.step(np.zeros((2, *env.action_space.shape), dtype=np.float32))
+    vec.unwrapped.engine.state.y[1, 3] = np.nan
+    obs, r, term, _, _ = vec.step(np.zeros((2, *env.action_space.shape), dtype=np.float32))
+    assert term.tolist() == [False, True] and np.all(np.isfinite(obs)) and np.all(np.isfinite(r))

@@ -15,7 +15,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from ..metrics import clinical_metrics
+from ..metrics import METRIC_NAMES, clinical_metrics
 
 PREALLOCATED_STEPS = 10_000
 """Control steps of an episode trace allocated up front at most (200 s at 20 ms); a longer episode grows it."""
@@ -105,5 +105,11 @@ def grown_trace(ks: Any, max_steps: int, trace_chunk: int) -> Any:
 def trace_metrics(trace_row: np.ndarray, steps: int, control_dt: float, warmup_s: float) -> dict[str, float]:
     """Clinical metrics (:func:`nms_gym.metrics.clinical_metrics`) of the first ``steps`` control steps of a row's
     trace, after ``warmup_s`` (at most half the episode)."""
-    t = np.arange(steps + 1) * control_dt
-    return clinical_metrics(t, trace_row[: steps + 1], t_from=min(warmup_s, 0.5 * t[-1]))
+    angle = trace_row[: steps + 1]
+    bad = np.flatnonzero(~np.isfinite(angle))
+    if bad.size:  # a numerical failure: the episode up to its last finite sample
+        angle = angle[: int(bad[0])]
+    if angle.shape[0] < 2:
+        return dict.fromkeys(METRIC_NAMES, math.nan)
+    t = np.arange(angle.shape[0]) * control_dt
+    return clinical_metrics(t, angle, t_from=min(warmup_s, 0.5 * t[-1]))

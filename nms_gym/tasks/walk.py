@@ -560,6 +560,9 @@ def walk_trace_metrics(trace: np.ndarray, dt: float, settle_s: float, body_mass:
     """:data:`EPISODE_METRIC_NAMES` of an episode trace (``WalkTask.trace``) sampled every ``dt`` s: gait metrics over
     the samples from ``settle_s`` on (at most half the episode), NaN where undefined."""
     out = dict.fromkeys(EPISODE_METRIC_NAMES, math.nan)
+    bad = np.flatnonzero(~np.all(np.isfinite(trace), axis=1))
+    if bad.size:  # a numerical failure: the episode up to its last finite sample
+        trace = trace[: max(int(bad[0]), 1)]
     k = trace.shape[0]
     t = np.arange(k) * dt
     out["walked_s"] = float(t[-1])
