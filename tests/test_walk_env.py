@@ -271,8 +271,9 @@ def test_a_long_episode_is_not_allocated_up_front():
     assert env.unwrapped.engine.task.kernel_state.trace.nbytes < 2e6  # 10,001 steps x 20 columns, grown on demand
 
 
-@pytest.mark.parametrize("env_id", ["nms_gym/HipSwing-v1", "nms_gym/Walk-v0", "nms_gym/DBS-v0"])
-def test_a_failed_state_ends_with_a_finite_in_bounds_observation(env_id):
+@pytest.mark.parametrize(("env_id", "hip_obs"), [("nms_gym/HipSwing-v1", 0), ("nms_gym/Walk-v0", 5),
+                                                ("nms_gym/DBS-v0", 0)])
+def test_a_failed_state_ends_with_a_finite_in_bounds_observation(env_id, hip_obs):
     """An injected non-finite state (never seen in fuzzing): numerical failure, the row's last valid observation,
     a finite reward, and the episode's metrics up to the failure."""
     env = gym.make(env_id)
@@ -284,7 +285,7 @@ def test_a_failed_state_ends_with_a_finite_in_bounds_observation(env_id):
     obs, r, term, _, info = env.step(a)
     assert term and info["termination"] == "numerical_failure" and "non-finite" in info["failure"]
     assert np.all(np.isfinite(obs)) and env.observation_space.contains(obs) and np.isfinite(r)
-    assert np.array_equal(obs[3], last[3]) or np.isfinite(obs[3])  # the hip entry: the last valid value
+    assert obs[hip_obs] == last[hip_obs]  # the entry that reads the failed hip angle: its last valid value
     assert any(k.startswith("clinical_") for k in info)
     vec = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
     vec.reset(seed=0)
