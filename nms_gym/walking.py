@@ -2,12 +2,11 @@
 
 :func:`simulate_walk` runs a :class:`WalkExperiment` — a walking network (default ``nms_gym/loop/walk.toml``: six
 joint CPGs, coupling synapses, foot-load sensors, the equilibrium aid), a constant descending command (σs, α_MLR
-for every CPG), an aid level and optional trunk pushes — and records it until the end or a fall. A fall is the
-hip (gait2de's trunk point) below :data:`FALL_HIP_HEIGHT_M`, or a body point other than a heel or a toe (trunk
-centre of mass, hip, knees, ankles) at or below the ground, or a state the model cannot continue from: non-finite
-(``diverged``) or a muscle's CE length at or below zero (a muscle shortened to nothing, e.g. Soleus in an
-over-plantarflexed push-off: ``left the muscle model's domain``; it persists at smaller steps, so it is not a step
-size artefact).
+for every CPG), an aid level and optional trunk pushes — and records it until the end or a fall. It runs on the
+engine, as the walking task (:mod:`nms_gym.tasks.walk`, the task of ``nms_gym/Walk-v0``) under a constant command;
+a fall is that task's termination, named by its physical event (the trunk toppled backward or forward, the hip
+below :data:`FALL_HIP_HEIGHT_M`, a knee, ankle, the hip or the trunk's centre of mass on the ground, a runaway speed;
+a muscle's CE length at or below zero only as the consequence of none of these), or a non-finite state.
 
 :func:`walk_metrics` measures the recording with :mod:`nms_gym.gait` (events from the foot forces, strides after
 ``settle_s``), against result21's joint curves (``nms_gym/gait_reference.toml``), and adds the aid's work per
@@ -48,9 +47,8 @@ __all__ = [
 ]
 
 FALL_HIP_HEIGHT_M = 0.7
-"""m: a hip (trunk point) below this height is a fall (issue 14's rule: trunk height < 0.7 m)."""
-_GROUND_MARGIN_M = 0.0  # m: a non-foot point at or below y = 0 touches the ground
-_NON_FOOT_POINTS = ("TrunkCM", "Hip", "RKnee", "RAnkle", "LKnee", "LAnkle")  # layout.STICK_NAMES without heels, toes
+"""m: a hip (trunk point) below this height is a fall (issue 14's rule: trunk height < 0.7 m): the walking task's
+default ``min_hip_height`` (``nms_gym/tasks/walk.toml``), which the walk's fall check uses."""
 
 WALK_METRIC_NAMES = (
     "walked_s", "fell", "speed_m_s", "stride_time_s", "stride_time_cv_pct", "stride_length_m", "cadence_steps_min",
@@ -190,7 +188,7 @@ def simulate_walk(exp: WalkExperiment) -> WalkRun:
     if nsub < 1 or abs(nsub * h - exp.sample_dt) > 1e-12:
         raise ValueError(f"WalkExperiment.sample_dt: expected a multiple of the substep {h} s, got {exp.sample_dt}")
     nsamp = round(exp.duration_s / exp.sample_dt)
-    eng.reset_rows(np.array([0]), [np.random.default_rng(0)])  # (the walking task draws nothing at aid noise 0)
+    eng.reset_rows(np.array([0]), [np.random.default_rng(0)])  # (the walking task draws nothing at initial noise 0)
     command = np.array([[[getattr(c, f.mlr_field) for f in COMMAND] for c in exp.commands(loop)]])
     st = eng.state
     eng.command[:] = command  # the outputs at t = 0 under this command
