@@ -398,9 +398,7 @@ class Engine:
         if not np.all(np.isfinite(command)):
             raise ValueError("command: non-finite values")
         self.command[:] = command
-        cmap = self.task.command
-        first = [int(np.flatnonzero(cmap.group_of_cpg == g)[0]) for g in range(cmap.n_groups)]
-        self.agent_command[:] = command[:, first, :].reshape(self.n, -1)
+        self.agent_command[:] = command[:, self.task.command.first_cpg, :].reshape(self.n, -1)
         self.steps += 1
         if not self._impaired:
             self.loop.write_commands(self.cmd, self.command)
@@ -439,7 +437,9 @@ class Engine:
         t = self.state.t
         events = []
         rand = self.cfg.pushes
-        for i in range(self.n):
+        due = set(np.flatnonzero(self._push_next < t + dt - 1e-12).tolist())  # (inf without random pushes)
+        due.update(i for i, sched in enumerate(self._scheduled) if sched)
+        for i in sorted(due):
             end = t[i] + dt - 1e-12
             sched = self._scheduled[i]
             while sched and sched[0][0] < end:

@@ -122,7 +122,6 @@ def evaluate_policy(
     length = np.zeros(episodes)
     reason = ["time_limit"] * episodes
     last: dict[str, np.ndarray] = {}  # the clinical metrics of each episode's last info
-    own = venv.engine.task.terminations
     dt = venv.engine.cfg.control_dt
     for k in range(steps):  # NEXT_STEP: an episode's last info is the step that ends it
         action = np.asarray(policy(obs), dtype=np.float32)
@@ -135,8 +134,6 @@ def evaluate_policy(
                 last.setdefault(key, np.full(episodes, np.nan))[ended] = info[key][ended]
             for i in np.flatnonzero(ended & term):
                 reason[i] = str(info["termination"][i])
-        if np.any(ended & term) and not own:
-            raise RuntimeError(f"evaluation: numerical failure in episode(s) {np.flatnonzero(term).tolist()}")
         if any(reason[i] == "numerical_failure" for i in np.flatnonzero(ended)):
             raise RuntimeError(f"evaluation: numerical failure in episode(s) {np.flatnonzero(term).tolist()}")
         alive &= ~ended

@@ -105,8 +105,7 @@ class WalkExperiment:
 
     def config(self) -> LoopConfig:
         """The network, with the aid at this experiment's level."""
-        cfg = LoopConfig.packaged(self.network) if "/" not in self.network and not self.network.endswith(".toml") \
-            else LoopConfig.from_toml(self.network)  # fmt: skip
+        cfg = LoopConfig.named(self.network)
         if self.aid is not None:
             if cfg.aid is None:
                 if self.aid > 0:
@@ -168,9 +167,7 @@ def _engine(exp: WalkExperiment, cfg: LoopConfig):
     """The engine of one walk: the walking task on ``exp``'s network at its aid level, stepped every ``sample_dt``."""
     from .engine import Engine, EngineConfig
 
-    level = exp.aid if exp.aid is not None else (0.0 if cfg.aid is None else cfg.aid.aid)
-    if cfg.aid is None and level > 0:  # (config() has said so already)
-        raise ValueError(f"WalkExperiment.aid: the network {exp.network!r} has no [aid] table to scale")
+    level = exp.aid if exp.aid is not None else (0.0 if cfg.aid is None else cfg.aid.aid)  # (checked by config())
     params = {"network": exp.network, "aid": float(level), "initial_noise": 0.0}  # (result21's start exactly)
     return Engine(1, EngineConfig("walk", exp.sample_dt, task_params=params,
                                   episode_steps=round(exp.duration_s / exp.sample_dt)))  # fmt: skip

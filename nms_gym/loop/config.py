@@ -228,6 +228,14 @@ class LoopConfig:
         return _packaged(name)
 
     @classmethod
+    def named(cls, network: str) -> LoopConfig:
+        """A packaged network by name (:meth:`packaged`), or a network file by path (one with a ``/`` or ending in
+        ``.toml``; :meth:`from_toml`)."""
+        if "/" in network or network.endswith(".toml"):
+            return cls.from_toml(network)
+        return cls.packaged(network)
+
+    @classmethod
     def hip_swing(cls) -> LoopConfig:
         """The seed paper's set-up (``nms_gym/loop/hip_swing.toml``)."""
         return _packaged("hip_swing")

@@ -191,7 +191,7 @@ class CommandMap:
     Attributes:
         mode: the mode.
         groups: the group names.
-        group_of_cpg: (n_cpg,) int64 group index of each CPG.
+        group_of_cpg: (n_cpg,) int64 group index of each CPG. first_cpg: (n_groups,) int64 each group's first CPG.
         low, high: (n_groups · N_COMMAND,) physical values at action −1 and +1.
     """
 
@@ -214,6 +214,7 @@ class CommandMap:
         self.half_range = 0.5 * (self.high - self.low)
         # the neutral action: each group's first CPG's neutral command
         first = [int(np.flatnonzero(self.group_of_cpg == k)[0]) for k in range(g)]
+        self.first_cpg = np.array(first, dtype=np.int64)  # each group's first CPG
         self.neutral_command = np.concatenate([loop.neutral[c] for c in first])
         self.neutral_action = self.to_normalised(self.neutral_command)
 

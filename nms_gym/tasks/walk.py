@@ -389,8 +389,7 @@ class WalkTask(Task):
 
     @classmethod
     def loop_config(cls, params: WalkParams) -> LoopConfig:
-        cfg = LoopConfig.packaged(params.network) if "/" not in params.network and not params.network.endswith(
-            ".toml") else LoopConfig.from_toml(params.network)  # fmt: skip
+        cfg = LoopConfig.named(params.network)
         if cfg.fixed_trunk is not None:
             raise ConfigError(f"network: {params.network!r} holds the trunk; the walking task needs a free body")
         if cfg.aid is None:
@@ -449,15 +448,9 @@ class WalkTask(Task):
             ks.target_next[i] = second if changes else first
             ks.change_time[i] = t_change if changes else np.inf
         ks.v_est[rows] = state.y[rows, layout.QDOT.start]
+        for i in rows:  # the ground reaction and the aid's loads at the start, as the step kernel evaluates them
+            ks.low[i] = _evaluate(ks, state.y, state.u, i, ks.xs, ks.us, ks.ms, ks.out, ks.jd)
         x = state.y[rows, : layout.NSTATES]
-        ks.grf[rows] = self.loop.body.dynamics(x, np.zeros((len(rows), layout.NMUS))).grf
-        ks.aidq[rows] = 0.0
-        if self.has_aid:
-            from ..body.aid import aid_loads
-
-            q = aid_loads(x, self.loop.body.aid, self.loop.body.params)[:, :3] * ks.aid[rows, None]
-            ks.aidq[rows, :3] = q
-            ks.aidq[rows, 3] = np.einsum("ij,ij->i", q, x[:, layout.TRUNK_QDOT])
         tr = ks.trace
         tr[rows, 0, TR_Q : TR_Q + 9] = x[:, : layout.NDOF]
         tr[rows, 0, TR_GRF : TR_GRF + 6] = ks.grf[rows]
