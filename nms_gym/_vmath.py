@@ -46,11 +46,19 @@ def _from_bits(typingctx, k):
     return sig, codegen
 
 
-@nb.njit(inline="always")
-def lane(b: int) -> int:
+@intrinsic
+def lane(typingctx, b):
     """The lane loop's index as an unsigned integer: numba then skips the negative-index wrap-around test,
-    which otherwise keeps LLVM from vectorising the loop."""
-    return nb.uint64(b)
+    which otherwise keeps LLVM from vectorising the loop. (An intrinsic, not an inlined function: hundreds of call
+    sites, and numba's IR inlining copies the callee's IR at each, which dominated the kernels' compile time.)"""
+    if not isinstance(b, types.Integer):
+        return None
+    sig = types.uint64(b)
+
+    def codegen(context, builder, signature, args):
+        return context.cast(builder, args[0], signature.args[0], types.uint64)
+
+    return sig, codegen
 
 
 _ROUND = 6755399441055744.0  # 1.5 * 2**52: (x + _ROUND) - _ROUND rounds x to the nearest integer, |x| < 2**51

@@ -190,8 +190,11 @@ def test_friction_damping_is_the_secant_of_the_friction_force(slip):
 @nb.njit(cache=True, error_model="numpy")
 def _ros2_block(X, UT, P, h, nsteps):
     """``nsteps`` ROS2 steps of the states in the columns of X (50, n), all under the excitations UT (nsteps + 1,
-    16) at the step boundaries, as one block: the vector model (dyn_lanes) and the package's ROS2 stage."""
+    16) at the step boundaries, as one block: the vector model (eval_lanes, with the argument types of the
+    package's own calls) and the package's ROS2 stage."""
     n = X.shape[1]
+    gain = np.ones(n)
+    off, on = bool(False), bool(True)  # noqa: UP018 (not literals: the package's one compiled eval_lanes)
     out = np.empty((kernels.NOUT, n))
     jd = np.empty((kernels.NJD, n))
     k1 = np.zeros((50, n))
@@ -207,7 +210,8 @@ def _ros2_block(X, UT, P, h, nsteps):
             for i in range(16):
                 for b in range(n):
                     ub[i, b] = UT[s + stage, i]
-            kernels.dyn_lanes(X if stage == 0 else y2, ub, mb, False, P, out, jd, stage == 0, ws, bad, n)
+            kernels.eval_lanes(X if stage == 0 else y2, ub, mb, off, gain, P, out, jd, bool(stage == 0), ws, bad,
+                               int(n), on)
             kernels.ros2_stage_lanes(stage, X, out, k1, y2, r, jd, P, h, n, 50, acc)
 
 

@@ -129,5 +129,7 @@ def test_the_package_cache_keeps_to_the_package_types():
     assert loop_kernels(type(ClosedLoop().body.handle)) == (LK.loop_run, LK.loop_run1)
     _, body, st, cmd, net, mods = _setup(2)
     loop_run(body, st, cmd, net, mods, 0.001, 1)
-    for disp in (LK.loop_run, LK.loop_run1):
+    for disp in (LK.loop_run, LK.loop_run1, LK.loop_run_rows):  # (in this process and in the cache on disk)
         assert not any("Pendulum" in str(sig) for sig in disp.signatures), disp.signatures
+        index = disp._cache._cache_file._load_index() if disp._cache._cache_file._index_path else {}
+        assert not any("Pendulum" in str(key[0]) for key in index), [str(k[0]) for k in index]

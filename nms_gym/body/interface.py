@@ -125,7 +125,9 @@ def body_ros2_stage(handle, stage, Y, F, K1, Y2, R, JD, h, nl, ny, ACC):  # prag
 
 # The overloads are compiled as calls, not inlined at the IR level: with numba 0.68, an ``inline="always"`` overload
 # nested inside the ``inline="always"`` functions of the closed loop silently dropped the caller's earlier array
-# writes (found by the loop's bit-identity checks). LLVM still inlines the small ones.
+# writes (found by the loop's bit-identity checks). LLVM still inlines the small ones. They pass the flags through
+# ``bool()`` and the lane count through ``int()``: a model's kernels are then compiled once whatever constants the
+# callers pass (numba specialises a called function on literal arguments; nms_gym.body.kernels).
 @overload(body_sizes)
 def _ov_body_sizes(handle):
     k = _kernels_of(handle)
@@ -159,7 +161,7 @@ def _ov_body_eval(handle, X, U, MM, has_M, AG, OUT, JD, want_jd, WS, BAD, nl, fu
     fn = k.eval_lanes
 
     def impl(handle, X, U, MM, has_M, AG, OUT, JD, want_jd, WS, BAD, nl, full):
-        fn(X, U, MM, has_M, AG, handle.P, OUT, JD, want_jd, WS, BAD, nl, full)
+        fn(X, U, MM, bool(has_M), AG, handle.P, OUT, JD, bool(want_jd), WS, BAD, int(nl), bool(full))
 
     return impl
 
@@ -172,7 +174,7 @@ def _ov_body_eval1(handle, X, U, MM, has_M, AG, OUT, JD, want_jd, WS, BAD, full)
     fn = k.eval_lane1
 
     def impl(handle, X, U, MM, has_M, AG, OUT, JD, want_jd, WS, BAD, full):
-        fn(X, U, MM, has_M, AG, handle.P, OUT, JD, want_jd, WS, BAD, 1, full)
+        fn(X, U, MM, bool(has_M), AG, handle.P, OUT, JD, bool(want_jd), WS, BAD, 1, bool(full))
 
     return impl
 

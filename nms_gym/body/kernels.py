@@ -4,10 +4,10 @@ The states of a block are the columns ("lanes") of 2-D arrays (one row per state
 and every stage of the model is a loop over the lanes, which LLVM vectorises. The equations themselves are the
 scalar functions of :mod:`nms_gym.body.physics` (muscles, passive joints, contact), inlined into the lane loops;
 the multibody part (kinematics, point Jacobians, mass matrix, Cholesky solve) is a stage function each.
-:func:`dyn_lanes` compiles the model for a run-time lane count (blocks of :data:`LANES` states), :func:`dyn_lane1` for
-one lane (scalar code); :func:`dyn_one`, :func:`dyn_batch`, :func:`simulate_body` and, through the body interface
-(:mod:`nms_gym.body.interface`), the closed loop call those two. Parameters arrive as the flat vector built by
-:meth:`Gait2deParams.pack` (index constants in :mod:`nms_gym.body.params`).
+:func:`eval_lanes` compiles the model for a run-time lane count (blocks of :data:`LANES` states), :func:`eval_lane1`
+for one lane (scalar code); :func:`dyn_one`, :func:`dyn_batch`, :func:`simulate_body` and, through the body interface
+(:mod:`nms_gym.body.interface`), the closed loop and the tasks call those two, each compiled once. Parameters
+arrive as the flat vector built by :meth:`Gait2deParams.pack` (index constants in :mod:`nms_gym.body.params`).
 
 Output block layout (``NOUT`` rows): xdot [``O_XDOT`` : +50], grf [``O_GRF`` : +6], stick [``O_STICK`` : +20],
 muscle forces [``O_FORCE`` : +16] (N), joint moments [``O_MOM`` : +6] (N m). An evaluation with ``want_jd`` also
@@ -226,7 +226,7 @@ TRI = np.array([[(max(r, c) * (max(r, c) + 1)) // 2 + min(r, c) for c in range(N
 
 
 # ---- the model, stage by stage -------------------------------------------------------------------------------------
-_STAGE = {"cache": True, "error_model": "numpy", "inline": "always"}
+_STAGE = {"cache": True, "error_model": "numpy"}
 # the free body in contact's W work, called (not inlined): the held-trunk and no-ground code stays as before ROS2-F
 _CALLED = {"cache": True, "error_model": "numpy"}
 
@@ -678,23 +678,28 @@ def _dyn_lanes_impl(X, U, MM, has_M, AG, P, OUT, JD, want_jd, WS, BAD, nl, full)
 # The batched kernels call the implementation with a run-time lane count (blocks of LANES states: vector code);
 # the one-state kernels call the same implementation with the constant 1, which LLVM turns into straight-line
 # scalar code. Both compute every lane with the same IEEE operations in the same order (numba does not contract
-# a*b+c into fused multiply-adds), so a state gives bit-identical results whichever way it is evaluated. numba
-# does not track dependencies between files: after editing the implementation (or physics.py), clear the caches
-# (`make clean-cache`) or callers in other modules keep an inlined old copy.
-UNIT_AID_GAIN = np.ones(LANES)
-"""The aid gain of every lane of a block that has no per-lane gain (a compile-time constant): the aid as packed."""
+# a*b+c into fused multiply-adds), so a state gives bit-identical results whichever way it is evaluated.
+#
+# The model is compiled exactly twice, as :func:`eval_lanes` and :func:`eval_lane1`: every caller, here and over
+# the body interface, calls one of them (they are not inlined) with the same argument types — the flags passed
+# through ``bool()`` and the lane count through ``int()``, so that numba never specialises them on a literal
+# (each specialisation is a compile of the whole model, 10-20 s). A new call site must keep to the types in
+# ``tests/test_first_use.py``, which checks that each has one compiled signature.
+@nb.njit(cache=True, error_model="numpy")
+def eval_lanes(X, U, MM, has_M, AG, P, OUT, JD, want_jd, WS, BAD, nl, full):
+    """:func:`_dyn_lanes_impl` on ``nl`` lanes (vectorised): the body interface's ``eval_lanes``."""
+    _dyn_lanes_impl(X, U, MM, has_M, AG, P, OUT, JD, want_jd, WS, BAD, nl, full)
 
 
 @nb.njit(cache=True, error_model="numpy")
+def eval_lane1(X, U, MM, has_M, AG, P, OUT, JD, want_jd, WS, BAD, nl, full):
+    """:func:`_dyn_lanes_impl` on lane 0 only (scalar code; ``nl`` is ignored): the interface's ``eval_lane1``."""
+    _dyn_lanes_impl(X, U, MM, has_M, AG, P, OUT, JD, want_jd, WS, BAD, 1, full)
+
+
 def dyn_lanes(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl, full=True):
-    """:func:`_dyn_lanes_impl` on ``nl`` lanes (vectorised), the aid as packed."""
-    _dyn_lanes_impl(X, U, MM, has_M, UNIT_AID_GAIN, P, OUT, JD, want_jd, WS, BAD, nl, full)
-
-
-@nb.njit(cache=True, error_model="numpy")
-def dyn_lane1(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, full=True):
-    """:func:`_dyn_lanes_impl` on lane 0 only (scalar code), the aid as packed."""
-    _dyn_lanes_impl(X, U, MM, has_M, UNIT_AID_GAIN, P, OUT, JD, want_jd, WS, BAD, 1, full)
+    """:func:`eval_lanes` with the aid as packed (from Python: tests and studies)."""
+    eval_lanes(X, U, MM, bool(has_M), np.ones(X.shape[1]), P, OUT, JD, bool(want_jd), WS, BAD, int(nl), bool(full))
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
@@ -745,7 +750,8 @@ def dyn_one(x, u, M, has_M, P, out, jd, want_jd):
     X = x.reshape((NSTATES, 1))
     U = u.reshape((NMUS, 1))
     OUT = out.reshape((NOUT, 1))
-    dyn_lane1(X, U, M.reshape((NDOF, 1)), has_M, P, OUT, jdb, want_jd, np.empty((NWORK, 1)), bad)
+    eval_lane1(X, U, M.reshape((NDOF, 1)), bool(has_M), np.ones(1), P, OUT, jdb, bool(want_jd), np.empty((NWORK, 1)),
+               bad, 1, bool(True))  # fmt: skip  # noqa: UP018
     if want_jd:
         for i in range(NJD):
             jd[i] = jdb[i, 0]
@@ -780,12 +786,13 @@ def dyn_batch(X, U, MM, has_M, P, OUT):
     n = X.shape[0]
     xb, ub, mb, ob, jdb, ws, bad = _block_scratch()
     acc = np.empty(LANES)
+    gain = np.ones(LANES)
     first = -1
     code = OK
     for e0 in range(0, n, LANES):
         nl = min(LANES, n - e0)
         _load_block(X, U, MM, has_M, e0, nl, xb, ub, mb)
-        dyn_lanes(xb, ub, mb, has_M, P, ob, jdb, False, ws, bad, nl)
+        eval_lanes(xb, ub, mb, bool(has_M), gain, P, ob, jdb, bool(False), ws, bad, int(nl), bool(True))  # noqa: UP018
         for b in range(nl):
             for i in range(NOUT):
                 OUT[e0 + b, i] = ob[i, b]
@@ -801,32 +808,37 @@ def dyn_batch(X, U, MM, has_M, P, OUT):
 def equilibrium_lce_batch(X, U, P, lo0, hi0, niter, LCE_OUT):
     """Normalised CE lengths LCE_OUT (n, 16) at which every muscle of the states X (n, 50) is isometric (its Lce rows
     are ignored), with excitations U (n, 16): bisection of dLce/dt = 0 on [lo0, hi0] (``niter`` halvings; dLce/dt
-    decreases through zero as Lce grows). In blocks of LANES states, evaluating only the muscles."""
+    decreases through zero as Lce grows), one state at a time through :func:`eval_lane1` (muscles only): the
+    one-state model that a single env's first reset compiles anyway (the lane version gives the same bits)."""
     n = X.shape[0]
-    xb, ub, mb, ob, jdb, ws, bad = _block_scratch()
-    lo = np.empty((NMUS, LANES))
-    hi = np.empty((NMUS, LANES))
-    for e0 in range(0, n, LANES):
-        nl = min(LANES, n - e0)
-        _load_block(X, U, U, False, e0, nl, xb, ub, mb)
+    xb = np.empty((NSTATES, 1))
+    ub = np.empty((NMUS, 1))
+    mb = np.zeros((NDOF, 1))
+    ob = np.empty((NOUT, 1))
+    jdb = np.empty((NJD, 1))
+    ws = np.empty((NWORK, 1))
+    bad = np.empty(1)
+    gain = np.ones(1)
+    lo = np.empty(NMUS)
+    hi = np.empty(NMUS)
+    for e in range(n):
+        for i in range(NSTATES):
+            xb[i, 0] = X[e, i]
         for i in range(NMUS):
-            for b in range(nl):
-                lo[i, b] = lo0
-                hi[i, b] = hi0
+            ub[i, 0] = U[e, i]
+            lo[i] = lo0
+            hi[i] = hi0
         for _ in range(niter):
             for i in range(NMUS):
-                for b in range(nl):
-                    xb[_LCE0 + i, b] = 0.5 * (lo[i, b] + hi[i, b])
-            dyn_lanes(xb, ub, mb, False, P, ob, jdb, False, ws, bad, nl, False)
+                xb[_LCE0 + i, 0] = 0.5 * (lo[i] + hi[i])
+            eval_lane1(xb, ub, mb, bool(False), gain, P, ob, jdb, bool(False), ws, bad, 1, bool(False))  # noqa: UP018
             for i in range(NMUS):
-                for b in range(nl):
-                    mid = xb[_LCE0 + i, b]
-                    up = ob[O_XDOT + _LCE0 + i, b] > 0.0
-                    lo[i, b] = mid if up else lo[i, b]
-                    hi[i, b] = hi[i, b] if up else mid
-        for b in range(nl):
-            for i in range(NMUS):
-                LCE_OUT[e0 + b, i] = 0.5 * (lo[i, b] + hi[i, b])
+                mid = xb[_LCE0 + i, 0]
+                up = ob[O_XDOT + _LCE0 + i, 0] > 0.0
+                lo[i] = mid if up else lo[i]
+                hi[i] = hi[i] if up else mid
+        for i in range(NMUS):
+            LCE_OUT[e, i] = 0.5 * (lo[i] + hi[i])
 
 
 # ---- ROS2: the one implementation of the integrator's stages ------------------------------------------------------
@@ -988,7 +1000,7 @@ def ros2_stage_lanes(stage, Y, F, K1, Y2, R, JD, P, h, nl, ny, ACC):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _rk4_body_step(X, UT, n, MT, im, has_M, P, h, OUT, JD, Kk, Y, ub, mb, ws, bad):
+def _rk4_body_step(X, UT, n, MT, im, has_M, P, h, OUT, JD, Kk, Y, ub, mb, ws, bad, gain):
     """One classical RK4 step of the body alone (inputs: rows 2n, 2n+1, 2n+2 of UT); X (50, 1) in place."""
     for i in range(NSTATES):
         Y[i, 0] = X[i, 0]
@@ -999,7 +1011,7 @@ def _rk4_body_step(X, UT, n, MT, im, has_M, P, h, OUT, JD, Kk, Y, ub, mb, ws, ba
         iu = 2 * n if stage == 0 else (2 * n + 2 if stage == 3 else 2 * n + 1)
         for i in range(NMUS):
             ub[i, 0] = UT[iu, i]
-        dyn_lane1(Y, ub, mb, has_M, P, OUT, JD, False, ws, bad)
+        eval_lane1(Y, ub, mb, bool(has_M), gain, P, OUT, JD, bool(False), ws, bad, 1, bool(True))  # noqa: UP018
         if bad[0] != 0.0:
             return 1
         wgt = 1.0 if (stage == 0 or stage == 3) else 2.0
@@ -1032,6 +1044,7 @@ def simulate_body(x, UT, MT, has_M, P, h, nsteps, nsub, method, XS, s0):
     mb = np.zeros((NDOF, 1))
     ws = np.empty((NWORK, 1))
     bad = np.empty(1)
+    gain = np.ones(1)
     acc = np.zeros((4, 1))
     xprev = np.empty(NSTATES)
     for n in range(nsteps):
@@ -1045,13 +1058,15 @@ def simulate_body(x, UT, MT, has_M, P, h, nsteps, nsub, method, XS, s0):
             for stage in range(2):  # stage 0 at (t_n, x) with u(t_n), stage 1 at (t_n + h, Y2) with u(t_n + h)
                 for i in range(NMUS):
                     ub[i, 0] = UT[n + stage, i]
-                dyn_lane1(X if stage == 0 else y2, ub, mb, has_M, P, out, jd, stage == 0, ws, bad)
+                eval_lane1(X if stage == 0 else y2, ub, mb, bool(has_M), gain, P, out, jd, bool(stage == 0), ws, bad, 1,
+                           bool(True))  # fmt: skip  # noqa: UP018
                 if bad[0] != 0.0:
                     st = 1
                     break
                 ros2_stage_lanes(stage, X, out, k1, y2, r, jd, P, h, 1, NSTATES, acc)
         else:
-            st = _rk4_body_step(X, UT, n, MT, 2 * n if has_M else 0, has_M, P, h, out, jd, k1, y2, ub, mb, ws, bad)
+            st = _rk4_body_step(X, UT, n, MT, 2 * n if has_M else 0, has_M, P, h, out, jd, k1, y2, ub, mb, ws, bad,
+                                gain)  # fmt: skip
         finite = True
         for i in range(NSTATES):
             if not math.isfinite(X[i, 0]):
@@ -1077,7 +1092,7 @@ class Gait2deHandle(NamedTuple):
 interface.register_body(
     Gait2deHandle,
     interface.BodyKernels(
-        nx=NSTATES, nu=NMUS, nout=NOUT, o_force=O_FORCE, njd=NJD, nwork=NWORK, eval_lanes=_dyn_lanes_impl,
-        eval_lane1=_dyn_lanes_impl, ros2_stage=ros2_stage_lanes,
+        nx=NSTATES, nu=NMUS, nout=NOUT, o_force=O_FORCE, njd=NJD, nwork=NWORK, eval_lanes=eval_lanes,
+        eval_lane1=eval_lane1, ros2_stage=ros2_stage_lanes,
     ),
 )  # fmt: skip

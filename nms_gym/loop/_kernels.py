@@ -411,7 +411,8 @@ def _block(body_owned, st, CMD_OWNED, cl, net_owned, mods, h, nsub, e0, nl, owne
             for c in range(ncpg):
                 _mlr_into(S.mv, c, b, 0.0, CMD, (e * ncpg + c) * cl)
     # Evaluations 2s and 2s + 1 are the two ROS2 stages of substep s; evaluation 2 nsub gives the outputs at the
-    # final state (its derivative is discarded). One call site, so that the inlined model is compiled once.
+    # final state (its derivative is discarded). Two call sites of the inlined derivative, each with constant flags
+    # (one call site with run-time flags compiled no faster and ran 10-40 % slower, measured).
     nstop = 0
     last = 2 * nsub
     for k in range(last + 1):
@@ -523,8 +524,20 @@ def loop_run(body, st, CMD, net, mods, h, nsub):
         nsub: number of substeps (0: only the outputs at the current state are computed).
 
     Returns -1, or (advancing nothing) the first env whose sensory delay is outside [0, HIST_LEN).
+
+    (:meth:`ClosedLoop.advance` calls :func:`loop_run_rows` over all rows instead, one compiled kernel less; this
+    stays for :func:`~nms_gym.loop.closed_loop.loop_kernels` and does not call the cached ``loop_run_rows``, whose
+    cache must not learn a body type from outside the package, :func:`nms_gym._structs.kernel_for`.)
     """
-    return loop_run_rows(body, st, CMD, net, mods, h, nsub, 0, st.y.shape[0])
+    bad = _check_delays(mods.sensor_delay, st.hist.shape[2])
+    if bad >= 0:
+        return bad
+    n = st.y.shape[0]
+    S = _scratch(body, st.y.shape[1], net.jdof.shape[0], LANES)
+    cmd = CMD.reshape(-1)
+    for e0 in range(0, n, LANES):
+        _block(body, st, cmd, CMD.shape[2], net, mods, h, nsub, e0, min(LANES, n - e0), S)
+    return -1
 
 
 @nb.njit(cache=True, error_model="numpy", nogil=True)
