@@ -83,6 +83,13 @@ class PolicyConfig:
     log_std_init: float | None = None  # initial log std of the Gaussian policy (None = the algorithm's default)
 
 
+MAX_N_ENVS = 1024
+"""The most parallel envs a run may ask for: one rollout is n_envs x n_steps env steps (PPO's 2048 x 1024 is 2 M),
+already beyond one CPU machine; more is a typing error [design]."""
+MAX_EVAL_EPISODES = 10_000
+"""The most evaluation episodes per evaluation [design]."""
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """One training run. ``hyperparams`` go to the SB3 algorithm's constructor and are checked against it.
@@ -112,6 +119,10 @@ class TrainConfig:
         for name in ("total_timesteps", "n_envs", "eval_episodes", "torch_threads"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"TrainConfig.{name}: must be >= 1, got {getattr(self, name)}")
+        for name, most in (("n_envs", MAX_N_ENVS), ("eval_episodes", MAX_EVAL_EPISODES),
+                           ("torch_threads", os.cpu_count() or 1)):  # fmt: skip
+            if getattr(self, name) > most:
+                raise ConfigError(f"TrainConfig.{name}: must be <= {most}, got {getattr(self, name)}")
         for name in ("eval_freq", "checkpoint_freq", "seed"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"TrainConfig.{name}: must be >= 0, got {getattr(self, name)}")
@@ -297,6 +308,10 @@ def load_state_dict_file(path: Path, expected: Mapping[str, Any], what: str) -> 
                               f"{list(ref.shape)}")  # fmt: skip
         if ref.is_floating_point() and not state[name].is_floating_point():
             raise BundleError(f"{path.name}: {name!r} has dtype {state[name].dtype}, but {what} needs {ref.dtype}")
+        if state[name].is_floating_point() and not bool(torch.isfinite(state[name]).all()):
+            bad = int((~torch.isfinite(state[name])).sum())
+            raise BundleError(f"{path.name}: {name!r} holds {bad} non-finite value(s) (NaN or inf): a corrupt or "
+                              f"diverged policy")  # fmt: skip
     return dict(state)
 
 

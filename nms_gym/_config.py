@@ -128,13 +128,24 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], *, where: str | None = N
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """Parse a TOML file; a syntax error names the file."""
+    """Parse a TOML file. Every failure is a :class:`ConfigError` naming the file: missing, a directory, unreadable,
+    not UTF-8 text, or invalid TOML."""
+    if not isinstance(path, str | Path) or str(path) == "":
+        raise ConfigError(f"expected the path of a TOML file, got {path!r}")
     path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"{path}: no such file")
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory, expected a TOML file")
     try:
         with path.open("rb") as fh:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a UTF-8 text file (a TOML file was expected): {exc.reason}") from exc
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot be read: {exc.strerror or exc}") from exc
 
 
 def apply_overrides(data: dict[str, Any], overrides: list[str] | tuple[str, ...]) -> dict[str, Any]:

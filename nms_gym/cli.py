@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import math
+import os
 import sys
 import time
 import warnings
@@ -37,6 +40,45 @@ class _Progress:
             self._bar.close()
 
 
+class UsageError(ValueError):
+    """A command-line argument that cannot be used (reported as one ``error:`` line, exit status 2)."""
+
+
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, the shells' convention
+
+
+def _out_dir(value: str, flag: str = "--out") -> Path:
+    """``value`` as an output directory that exists and is writable (made if missing), checked before any run."""
+    if not isinstance(value, str) or not value.strip():
+        raise UsageError(f"{flag}: expected a directory path, got {value!r}")
+    out = Path(value)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"{flag}: {out} exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".nms_gym_write_probe_{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise UsageError(f"{flag}: {out} is not a writable directory ({exc.strerror or exc})") from None
+    return out
+
+
+def _finite(values: Sequence[float], flag: str, low: float = -math.inf, positive: bool = False) -> None:
+    for v in values:
+        if not math.isfinite(v) or v < low or (positive and v <= 0):
+            need = "positive" if positive else f">= {low:g}" if math.isfinite(low) else "finite"
+            raise UsageError(f"{flag}: expected {need} finite numbers, got {v!r}")
+
+
+def _write_partial(out: Path, doc: dict) -> Path:
+    """``metrics.json`` of an interrupted run: what was measured so far, with ``"partial": true``."""
+    path = out / "metrics.json"
+    path.write_text(json.dumps(_json_clean({"partial": True, **doc}), indent=2, default=_json_number))
+    return path
+
+
 _REPRODUCE_HELP = {
     "network": "packaged loop file: hip_swing_v1 (no ground, nms_gym/HipSwing-v1) or hip_swing (the v0 set)",
     "sigma_s": "sigma_s of the limit-cycle run and the probes (figs 5-7)",
@@ -54,8 +96,6 @@ _REPRODUCE_HELP = {
 
 def _reproduce_defaults() -> dict:
     """The CLI's defaults: those of :class:`nms_gym.reproduce.HipSwingExperiment` (one source)."""
-    import dataclasses
-
     from .reproduce import HipSwingExperiment
 
     d = HipSwingExperiment()
@@ -65,6 +105,7 @@ def _reproduce_defaults() -> dict:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from .reproduce import HipSwingExperiment, run_hip_swing, write_outputs
 
+    out = _out_dir(args.out)
     exp = HipSwingExperiment(
         network=args.network,
         sigma_s=args.sigma_s,
@@ -87,11 +128,24 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     print(f"kernels ready in {time.perf_counter() - t0:.1f} s")
     bar = None if args.no_progress else _Progress(exp.duration, "speed-step run")
     t0 = time.perf_counter()
-    result = run_hip_swing(exp, progress=bar)
+    partial = {"experiment": dataclasses.asdict(exp), "interrupted_during": "the limit-cycle run (the first)",
+               "speed_step_run_reached_s": 0.0}  # fmt: skip
+
+    def progress(t: float) -> None:  # (the runs: limit cycle, speed step, probes)
+        partial["speed_step_run_reached_s"] = t
+        partial["interrupted_during"] = "the speed-step run (the second)"
+        if t >= exp.duration - 0.5 * exp.sample_dt:
+            partial["interrupted_during"] = "the probe runs (the speed-step run had ended)"
+        if bar is not None:
+            bar(t)
+
+    args.partial = (out, partial)
+    result = run_hip_swing(exp, progress=progress)
+    args.partial = None
     if bar is not None:
         bar.close()
     wall = time.perf_counter() - t0
-    paths = write_outputs(result, args.out)
+    paths = write_outputs(result, out)
     simulated = exp.cycle_duration + exp.duration + 5 * exp.probe_duration
     print(f"simulated {simulated:g} s in {wall:.2f} s ({simulated / wall:.0f}x real time)")
     print(json.dumps(result.metrics, indent=2))
@@ -100,8 +154,6 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_walk(args: argparse.Namespace) -> int:
-    import dataclasses
-
     from .walking import (
         WalkExperiment,
         command_sweep,
@@ -113,17 +165,35 @@ def cmd_walk(args: argparse.Namespace) -> int:
         write_walk_gif,
     )
 
-    out = Path(args.out)
-    exp = WalkExperiment(network=args.network, duration_s=args.duration, aid=args.aid, sigma_s=args.sigma_s,
-                         alpha_mlr=args.alpha_mlr)  # fmt: skip
-    simulate_walk(dataclasses.replace(exp, duration_s=0.01))  # compiles on a first run (then cached)
+    out = _out_dir(args.out)
+    try:
+        exp = WalkExperiment(network=args.network, duration_s=args.duration, aid=args.aid, sigma_s=args.sigma_s,
+                             alpha_mlr=args.alpha_mlr)  # fmt: skip
+    except ValueError as exc:  # name the flag, not the field
+        raise UsageError(str(exc).replace("WalkExperiment.duration_s", "--duration").replace(
+            "WalkExperiment.", "--").replace("_", "-")) from None  # fmt: skip
+    cfg = exp.config()  # the network file: read and checked here, before anything runs
+    exp.check_recording(cfg)
+    if not args.quick:
+        _finite(args.sweep_sigma_s, "--sweep-sigma-s", positive=True)
+        _finite(args.sweep_alpha_mlr, "--sweep-alpha-mlr", low=0.0)
+    if simulate_walk(dataclasses.replace(exp, duration_s=0.01)).interrupted:  # compiles on a first run (then cached)
+        raise KeyboardInterrupt
     t0 = time.perf_counter()
     run = simulate_walk(exp)
     wall = time.perf_counter() - t0
     metrics: dict = walk_metrics(run)
     metrics["fall_reason"] = run.fall_reason
+    if run.interrupted:
+        path = _write_partial(out, {"experiment": dataclasses.asdict(exp), "interrupted_at_s": run.walked_s,
+                                    "metrics": metrics})  # fmt: skip
+        print(f"nms-gym: interrupted at t = {run.walked_s:.2f} s of {exp.duration_s:g} s; wrote {path} (partial)",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_INTERRUPTED
     print(f"walked {run.walked_s:.2f} of {exp.duration_s:g} s in {wall:.2f} s ({run.walked_s / wall:.0f}x real time)"
           + (f"; fell: {run.fall_reason}" if run.fell else ""))  # fmt: skip
+    args.partial = (out, {"experiment": dataclasses.asdict(exp), "metrics": metrics,
+                          "interrupted_during": "the figures or the studies (aid search, pushes, command sweep)"})
     paths = write_walk_figures(run, out)
     try:
         paths.append(write_walk_gif(run, out / "walk.gif"))
@@ -142,7 +212,7 @@ def cmd_walk(args: argparse.Namespace) -> int:
     doc = {"experiment": {**dataclasses.asdict(exp), "aid": run.aid.aid if run.aid else 0.0,
                           "sigma_s_per_cpg": sigma_used},
            "metrics": metrics, **extra}  # fmt: skip
-    out.mkdir(parents=True, exist_ok=True)
+    args.partial = None
     (out / "metrics.json").write_text(json.dumps(_json_clean(doc), indent=2, default=_json_number))
     print(json.dumps(_json_clean(metrics), indent=2, default=_json_number))
     print("wrote", out / "metrics.json", "and", ", ".join(p.name for p in paths))
@@ -193,57 +263,67 @@ def _write_sweep(rows: list[dict], out: Path) -> Path:
 def warm_up(log=print) -> float:
     """Compile (or load from numba's cache) every kernel a user may call: the body, the CPG, the closed loop, the
     engine with every registered id (single and native vector env), the metrics and the basal ganglia. Returns the
-    seconds it took (about 1-2 minutes the first time on a machine, about a second once cached)."""
+    seconds it took (about 3 minutes the first time on a 2-core machine, about a second once cached). ``log``
+    gets one line per part, with its number, the number of parts and the time since the start."""
     import gymnasium as gym
 
     import nms_gym
 
+    from . import _compile
     from .bg import BGCircuit, BGParams
     from .body import Gait2de, simulate
     from .loop import ClosedLoop
     from .neural import CPGParams, simulate_cpg
-
-    t0 = time.perf_counter()
-
-    def part(name: str) -> None:
-        log(f"  {name:<34} ready at {time.perf_counter() - t0:6.1f} s")
-
-    for model in (Gait2de(), Gait2de(fixed_trunk=(0.0, 1.0, 0.0))):
-        x = model.initial_state()
-        model.dynamics(x, np.zeros(16))
-        model.dynamics(np.stack([x, x]), np.zeros((2, 16)))
-        model.lce_jacobian_diagonal(x, np.zeros(16))
-        for method in ("ros2", "rk4"):
-            simulate(model, x, lambda t: np.zeros(16), 0.01, method=method)
-    part("body (gait2de, simulate)")
-    simulate_cpg(CPGParams(), t_end=0.01)
-    ClosedLoop().simulate(0.01)
-    part("CPG, closed loop")
     from .walking import WalkExperiment, simulate_walk
 
-    simulate_walk(WalkExperiment(duration_s=0.01))
-    part("walking network (free body)")
-    for env_id in nms_gym.ENV_VARIANTS:
-        with warnings.catch_warnings():  # (Gymnasium's "out of date" notice for the v0 ids: not news here)
-            warnings.simplefilter("ignore", DeprecationWarning)
-            env = gym.make(env_id)
-        env.reset(seed=0)
-        env.step(env.action_space.sample())
+    def body() -> None:
+        for model in (Gait2de(), Gait2de(fixed_trunk=(0.0, 1.0, 0.0))):
+            x = model.initial_state()
+            model.dynamics(x, np.zeros(16))
+            model.dynamics(np.stack([x, x]), np.zeros((2, 16)))
+            model.lce_jacobian_diagonal(x, np.zeros(16))
+            for method in ("ros2", "rk4"):
+                simulate(model, x, lambda t: np.zeros(16), 0.01, method=method)
+
+    def loop() -> None:
+        simulate_cpg(CPGParams(), t_end=0.01)
+        ClosedLoop().simulate(0.01)
+
+    def env(env_id: str) -> None:
+        e = gym.make(env_id)
+        e.reset(seed=0)
+        e.step(e.action_space.sample())
         venv = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=2)
         venv.reset(seed=0)
         for _ in range(3):
             venv.step(venv.action_space.sample())
-        part(env_id)
-    circuit = BGCircuit(BGParams(), n_envs=1)
-    circuit.reset(seed=0)
-    circuit.step(np.full((1, BGParams().n_channels), 10.0))
-    part("basal ganglia")
+
+    def bg() -> None:
+        circuit = BGCircuit(BGParams(), n_envs=1)
+        circuit.reset(seed=0)
+        circuit.step(np.full((1, BGParams().n_channels), 10.0))
+
+    parts = [("body (gait2de, simulate)", body), ("CPG, closed loop", loop),
+             ("walking network (free body)", lambda: simulate_walk(WalkExperiment(duration_s=0.01)))]
+    parts += [(env_id, lambda env_id=env_id: env(env_id)) for env_id in nms_gym.ENV_VARIANTS]
+    parts.append(("basal ganglia", bg))
+    t0 = time.perf_counter()
+    _compile.quiet_compilation(True)  # (this command reports its own progress)
+    try:
+        with warnings.catch_warnings():  # (Gymnasium's "out of date" notice for the v0 ids: not news here)
+            warnings.simplefilter("ignore", DeprecationWarning)
+            for k, (name, fn) in enumerate(parts, 1):
+                fn()
+                log(f"  [{k:2d}/{len(parts)}] {name:<34} ready at {time.perf_counter() - t0:6.1f} s")
+    finally:
+        _compile.quiet_compilation(False)
     return time.perf_counter() - t0
 
 
 def cmd_warmup(args: argparse.Namespace) -> int:
     log = (lambda _msg: None) if args.quiet else print
-    log("nms-gym warmup: compiling the kernels (about 1-2 minutes once per machine; then cached)")
+    log("nms-gym warmup: compiling the kernels (about 3 minutes on 2 cores, once per machine and source version; "
+        "then cached)")  # fmt: skip
     wall = warm_up(log)
     print(f"nms-gym warmup: kernels ready in {wall:.1f} s")
     return 0
@@ -252,8 +332,11 @@ def cmd_warmup(args: argparse.Namespace) -> int:
 def cmd_bg(args: argparse.Namespace) -> int:
     from .bg import run_bg_experiment
 
+    out = _out_dir(args.out)
     t0 = time.perf_counter()
-    result = run_bg_experiment(args.out)
+    args.partial = (out, {"interrupted_during": "the basal-ganglia validation runs"})
+    result = run_bg_experiment(out)
+    args.partial = None
     m = result["metrics"]
     print(f"basal-ganglia validation in {time.perf_counter() - t0:.1f} s -> {args.out}")
     print(json.dumps({k: m[k] for k in ("beta_peak_hz", "beta_power", "beta_power_dbs", "selection_correct")},
@@ -363,11 +446,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     d.add_argument("--out", default="demo_out", help="output directory")
     d.set_defaults(func=cmd_demo)
     args = p.parse_args(argv)
+    args.partial = None  # (out dir, what was measured so far) while a long run is in progress
     try:
         return args.func(args)
-    except ValueError as exc:
-        print(f"nms-gym: error: {exc}", file=sys.stderr)
-        return 2
+    except ValueError as exc:  # bad arguments or data (ConfigError, RecordingTooLarge, UsageError are ValueErrors)
+        print(f"nms-gym {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        where = ""
+        if args.partial is not None:
+            out, doc = args.partial
+            try:
+                where = f"; wrote {_write_partial(out, doc)} (partial)"
+            except OSError:  # pragma: no cover - the directory went away meanwhile
+                pass
+        print(f"nms-gym {args.command}: interrupted{where}", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -28,12 +28,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numba as nb
 import numpy as np
 
 from ._compile import announce_compilation
+from ._limits import MAX_EPISODE_STEPS
 from ._structs import kernel_for
 from .body import layout
 from .impairments import ImpairmentTarget, build_impairments
@@ -200,6 +202,13 @@ class Engine:
             raise ValueError(f"substep: expected None or a number of seconds >= {MIN_SUBSTEP:g}, got {cfg.substep!r}")
         self.n = n
         self.cfg = cfg
+        if cfg.task_params is not None and not isinstance(cfg.task_params, Mapping):
+            raise ValueError(f"task: expected a mapping of the task's parameters (its TOML's keys) or None, got "
+                             f"{cfg.task_params!r}")  # fmt: skip
+        es = cfg.episode_steps
+        if es is not None and (isinstance(es, bool) or not isinstance(es, int | np.integer)
+                               or not 1 <= es <= MAX_EPISODE_STEPS):  # fmt: skip
+            raise ValueError(f"episode_steps: expected None or an integer in [1, {MAX_EPISODE_STEPS:,}], got {es!r}")
         task_cls: type[Task] = TASKS[cfg.task]
         params = task_cls.default_params()
         if cfg.task_params:

@@ -30,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._limits import check_recording
+from .body import layout
 from .loop import ClosedLoop, LoopConfig, LoopTrace
 from .loop.config import PACKAGED_NETWORKS
 from .neural import CPGTrace, MLRCommand, simulate_cpg
@@ -75,14 +77,19 @@ class HipSwingExperiment:
         for name in ("sigma_s", "cycle_duration", "duration", "step_time", "sigma_s_before", "sigma_s_after",
                      "probe_duration", "sample_dt", "settle_tol_rad"):  # fmt: skip
             v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name}: expected a positive finite number, got {v!r}")
         for name in ("i_inj", "i_inj_amplitude", "i_inj_frequency"):
             v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v)):
+            if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)):
                 raise ValueError(f"{name}: expected a finite number, got {v!r}")
         if not self.step_time < self.duration:
             raise ValueError(f"step_time: must be before the end of the run ({self.duration} s), got {self.step_time}")
+        per_sample = 8 * (layout.NSTATES + 5 + 2 * layout.NMUS + 6 + 1)  # (a lower bound: one CPG's loop)
+        for name in ("duration", "cycle_duration", "probe_duration"):
+            check_recording("HipSwingExperiment", f"{name} = {getattr(self, name):g} s at sample_dt = "
+                            f"{self.sample_dt:g} s", getattr(self, name) / self.sample_dt + 1, per_sample,
+                            f"shorten {name} or raise sample_dt")  # fmt: skip
 
     def command(self) -> MLRCommand:
         """The MLR command of the speed-step run."""

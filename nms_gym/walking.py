@@ -26,8 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ._limits import check_recording
 from .body import layout
 from .body.aid import AidParams, aid_work
+from .body.kernels import NOUT as BODY_NOUT
 from .gait import GaitEvents, GaitRecording, detect_events, gait_metrics, gait_reference
 from .loop import ClosedLoop, LoopConfig
 from .neural import MLRCommand
@@ -59,6 +61,10 @@ WALK_METRIC_NAMES = (
 """The keys of :func:`walk_metrics` (the CLI adds ``lowest_aid_walking_60s``)."""
 
 
+DEFAULT_SETTLE_S = 5.0
+"""s, the start's transient that :func:`walk_metrics` leaves out by default [design: it settles in 2-3 strides]."""
+
+
 @dataclass(frozen=True)
 class WalkExperiment:
     """One walking run (SI units).
@@ -70,7 +76,8 @@ class WalkExperiment:
         sigma_s: σs of every CPG's command; None = each CPG's own.
         alpha_mlr: α_MLR of every CPG's command (1 = the author's gain).
         sample_dt: recording interval (s), a multiple of the network's substep.
-        settle_s: strides that start before this time are not measured (the start's transient), s.
+        settle_s: strides that start before this time are not measured (the start's transient), s, in
+            [0, duration_s); None = :data:`DEFAULT_SETTLE_S`, or half of a run shorter than twice that (:attr:`settle`).
         pushes: ``(time s, force N, duration s)`` trunk pushes (force + forward), as impulses (module docstring).
     """
 
@@ -80,28 +87,49 @@ class WalkExperiment:
     sigma_s: float | None = None
     alpha_mlr: float = 1.0
     sample_dt: float = 0.005
-    settle_s: float = 5.0
+    settle_s: float | None = None
     pushes: tuple[tuple[float, float, float], ...] = ()
 
     def __post_init__(self) -> None:
-        for name in ("duration_s", "sample_dt"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise ValueError(f"WalkExperiment.{name}: expected a positive number of seconds, got {v!r}")
-        if not (isinstance(self.settle_s, int | float) and math.isfinite(self.settle_s) and self.settle_s >= 0):
-            raise ValueError(f"WalkExperiment.settle_s: expected a number of seconds >= 0, got {self.settle_s!r}")
         def number(v: object) -> bool:
             return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
 
+        if not isinstance(self.network, str) or not self.network.strip():
+            raise ValueError(f"WalkExperiment.network: expected a packaged network name or the path of a network "
+                             f"file, got {self.network!r}")  # fmt: skip
+        for name in ("duration_s", "sample_dt"):
+            v = getattr(self, name)
+            if not (number(v) and v > 0):
+                raise ValueError(f"WalkExperiment.{name}: expected a positive number of seconds, got {v!r}")
+        if self.duration_s < self.sample_dt:
+            raise ValueError(f"WalkExperiment.duration_s: expected at least one sample_dt ({self.sample_dt:g} s), "
+                             f"got {self.duration_s!r}")  # fmt: skip
+        if self.settle_s is not None and not (number(self.settle_s) and 0 <= self.settle_s < self.duration_s):
+            raise ValueError(f"WalkExperiment.settle_s: expected a number of seconds in [0, duration_s = "
+                             f"{self.duration_s:g}), got {self.settle_s!r}")  # fmt: skip
         if self.aid is not None and not (number(self.aid) and 0.0 <= self.aid <= 1.0):
             raise ValueError(f"WalkExperiment.aid: expected a level in [0, 1] (0 = no aid), got {self.aid!r}")
         if self.sigma_s is not None and not (number(self.sigma_s) and self.sigma_s > 0):
             raise ValueError(f"WalkExperiment.sigma_s: expected a positive finite number, got {self.sigma_s!r}")
-        if not (isinstance(self.alpha_mlr, int | float) and math.isfinite(self.alpha_mlr) and self.alpha_mlr >= 0):
+        if not (number(self.alpha_mlr) and self.alpha_mlr >= 0):
             raise ValueError(f"WalkExperiment.alpha_mlr: expected a number >= 0, got {self.alpha_mlr!r}")
+        if not isinstance(self.pushes, tuple | list):
+            raise ValueError(f"WalkExperiment.pushes: expected a sequence of (time s, force N, duration s), got "
+                             f"{self.pushes!r}")  # fmt: skip
         for i, p in enumerate(self.pushes):
-            if len(p) != 3 or not all(isinstance(v, int | float) and math.isfinite(v) for v in p) or p[2] <= 0:
+            if not (isinstance(p, tuple | list) and len(p) == 3 and all(number(v) for v in p) and p[2] > 0):
                 raise ValueError(f"WalkExperiment.pushes[{i}]: expected (time s, force N, duration s > 0), got {p!r}")
+            if not 0.0 <= p[0] < self.duration_s:
+                raise ValueError(f"WalkExperiment.pushes[{i}]: its time must be in [0, duration_s = "
+                                 f"{self.duration_s:g}) s, got {p[0]!r}")  # fmt: skip
+
+    @property
+    def settle(self) -> float:
+        """s, the start of the measured window: ``settle_s``, or by default :data:`DEFAULT_SETTLE_S` (half the run
+        for a run shorter than twice that)."""
+        if self.settle_s is not None:
+            return float(self.settle_s)
+        return min(DEFAULT_SETTLE_S, self.duration_s / 2.0)
 
     def config(self) -> LoopConfig:
         """The network, with the aid at this experiment's level."""
@@ -115,6 +143,15 @@ class WalkExperiment:
         if cfg.fixed_trunk is not None:
             raise ValueError(f"WalkExperiment.network: {self.network!r} holds the trunk; walking needs a free body")
         return cfg
+
+    def check_recording(self, cfg: LoopConfig | None = None) -> None:
+        """Refuse (:class:`nms_gym._limits.RecordingTooLarge`) a run whose recording would exceed the recording
+        limit, before anything is simulated or allocated."""
+        cfg = self.config() if cfg is None else cfg
+        per_sample = 8 * (1 + 2 * layout.NSTATES + layout.NMUS + len(cfg.cpgs) * 6 + BODY_NOUT + 26)  # (+ the copies)
+        check_recording("WalkExperiment", f"duration_s = {self.duration_s:g} s at sample_dt = {self.sample_dt:g} s",
+                        round(self.duration_s / self.sample_dt) + 1, per_sample,
+                        "shorten duration_s or raise sample_dt")  # fmt: skip
 
     def commands(self, loop: ClosedLoop) -> tuple[MLRCommand, ...]:
         """Each CPG's constant command."""
@@ -135,7 +172,8 @@ class WalkRun:
         t: (K,) s. x: (K, 50) body states. u: (K, 16) excitations. layers: (K, n_cpg, 6) neural layer outputs.
         grf: (K, 6) ground reaction (R Fx, Fy, Mz, L Fx, Fy, Mz; N, N m). stick: (K, 20) stick-figure points (m).
         fell: whether it fell; fall_reason: "" or what happened; walked_s: time until the fall (or the duration).
-        experiment: what was run; loop: the :class:`~nms_gym.loop.ClosedLoop`.
+        experiment: what was run; loop: the :class:`~nms_gym.loop.ClosedLoop`. interrupted: True when Ctrl-C
+        (``KeyboardInterrupt``) stopped the run: the arrays hold the samples recorded until then.
     """
 
     t: np.ndarray
@@ -149,6 +187,7 @@ class WalkRun:
     walked_s: float
     experiment: WalkExperiment
     loop: ClosedLoop
+    interrupted: bool = False
 
     @property
     def aid(self) -> AidParams | None:
@@ -158,9 +197,9 @@ class WalkRun:
 
     @property
     def settled(self) -> np.ndarray:
-        """(K,) bool: the samples from ``experiment.settle_s`` on, the ones the metrics measure (a run that ended
-        before ``settle_s``: its last sample)."""
-        return self.t >= min(self.experiment.settle_s, self.t[-1])
+        """(K,) bool: the samples from ``experiment.settle`` on, the ones the metrics measure (a run that ended
+        before then: its last sample)."""
+        return self.t >= min(self.experiment.settle, self.t[-1])
 
 
 def _engine(exp: WalkExperiment, cfg: LoopConfig):
@@ -178,6 +217,7 @@ def simulate_walk(exp: WalkExperiment) -> WalkRun:
     engine, one step per ``sample_dt``, under ``exp``'s constant command, its pushes scheduled on the engine. A fall is
     the task's termination (:data:`nms_gym.tasks.walk.TERMINATIONS`, its physical event), or a diverged state."""
     cfg = exp.config()
+    exp.check_recording(cfg)
     eng = _engine(exp, cfg)
     loop = eng.loop
     h = loop.h
@@ -199,27 +239,38 @@ def simulate_walk(exp: WalkExperiment) -> WalkRun:
     layers = np.empty((nsamp + 1, loop.n_cpg, st.layers.shape[2]))
     t[0], x[0], u[0], layers[0] = st.t[0], st.y[0, : layout.NSTATES], st.u[0], st.layers[0]
     reason = ""
+    interrupted = False
     k = 0
-    for k in range(1, nsamp + 1):
-        _, _, code = eng.advance_command(command)
-        c = int(code[0])
-        if c and eng.reasons[c] in ("numerical_failure", "muscle_domain_exit"):  # no state to record
-            end = eng.end_info(0)
-            reason = f"{end['termination']}: {end['failure']}"
-            k -= 1
-            break
-        t[k], x[k], u[k], layers[k] = st.t[0], st.y[0, : layout.NSTATES], st.u[0], st.layers[0]
-        if c:
-            v_est = eng.task.kernel_state.v_est[0]
-            reason = (f"{eng.reasons[c]} at t = {t[k]:.3f} s (trunk pitch {np.degrees(x[k, 2]):.1f} deg, hip height "
-                      f"{x[k, 1]:.3f} m, speed estimate {v_est:.2f} m/s)")  # fmt: skip
-            break
+    try:
+        for k in range(1, nsamp + 1):
+            _, _, code = eng.advance_command(command)
+            c = int(code[0])
+            if c and eng.reasons[c] in ("numerical_failure", "muscle_domain_exit"):  # no state to record
+                end = eng.end_info(0)
+                reason = f"{end['termination']}: {end['failure']}"
+                k -= 1
+                break
+            t[k], x[k], u[k], layers[k] = st.t[0], st.y[0, : layout.NSTATES], st.u[0], st.layers[0]
+            if c:
+                v_est = eng.task.kernel_state.v_est[0]
+                reason = (f"{eng.reasons[c]} at t = {t[k]:.3f} s (trunk pitch {np.degrees(x[k, 2]):.1f} deg, hip "
+                          f"height {x[k, 1]:.3f} m, speed estimate {v_est:.2f} m/s)")  # fmt: skip
+                break
+    except KeyboardInterrupt:  # Ctrl-C: the samples recorded so far are the run (marked interrupted)
+        interrupted = True
+        k -= 1
     n = k + 1
     out = loop.body.dynamics(x[:n], u[:n])
     return WalkRun(
-        t=t[:n], x=x[:n], u=u[:n], layers=layers[:n], grf=out.grf, stick=out.stick, fell=bool(reason),
-        fall_reason=reason, walked_s=round(float(t[n - 1]), 9), experiment=exp, loop=loop,
+        t=_trim(t, n), x=_trim(x, n), u=_trim(u, n), layers=_trim(layers, n), grf=out.grf, stick=out.stick,
+        fell=bool(reason), fall_reason=reason, walked_s=round(float(t[n - 1]), 9), experiment=exp, loop=loop,
+        interrupted=interrupted,
     )  # fmt: skip
+
+
+def _trim(a: np.ndarray, n: int) -> np.ndarray:
+    """The first ``n`` rows of a preallocated recording (a copy when shorter: the rest is released)."""
+    return a if n == a.shape[0] else a[:n].copy()
 
 
 def walk_metrics(run: WalkRun) -> dict[str, float]:
@@ -263,7 +314,7 @@ def walks(run: WalkRun, metrics: dict[str, float] | None = None) -> bool:
     and harness stiffness non-zero). (Without these conditions a body
     hanging in the harness with its legs paddling, or stepping in a crouch on the harness, would count.)"""
     m = walk_metrics(run) if metrics is None else metrics
-    need = max(1.0, (run.experiment.duration_s - run.experiment.settle_s) / 2.0)
+    need = max(1.0, (run.experiment.duration_s - run.experiment.settle) / 2.0)
     speed = m["speed_m_s"]
     if run.fell or not (m["n_strides"] >= need and math.isfinite(speed) and speed >= MIN_WALK_SPEED_M_S):
         return False
@@ -463,7 +514,7 @@ def largest_push(exp: WalkExperiment, direction: float,
     judged on the strides from 1 s after the push to ``after_s`` after it: no fall, a gait, >= 0.5 m/s, the legs
     carrying the body); returns (that force or 0, the push time s). The push is an impulse (module docstring); the
     walker's aid, guidance included, acts throughout."""
-    base = simulate_walk(dataclasses.replace(exp, duration_s=exp.settle_s + 3.0))
+    base = simulate_walk(dataclasses.replace(exp, duration_s=exp.settle + 3.0, settle_s=exp.settle))
     _, ev = _events_after(base)
     hs, to = ev.right.heel_strikes, ev.right.toe_offs
     if base.fell or hs.size < 1:

@@ -93,6 +93,8 @@ def test_config_errors_are_clear(tmp_path):
         _common.load_config(bad)
     with pytest.raises(ConfigError, match="n_envs"):
         _common.load_config(CONFIGS / "ppo_hip_swing.toml", ["n_envs=0"])
+    with pytest.raises(ConfigError, match=r"TrainConfig.n_envs: must be <= 1024, got 100000"):
+        _common.load_config(CONFIGS / "ppo_hip_swing.toml", ["n_envs=100000"])  # (it sat in its first rollout)
     with pytest.raises(ConfigError, match=r"unknown PPO argument\(s\) \['learning_rat'\]"):
         _common.load_config(CONFIGS / "ppo_hip_swing.toml", ["hyperparams.learning_rat=1e-3"])
     with pytest.raises(ConfigError, match="expected key=value"):
@@ -256,6 +258,8 @@ POLICY_ERRORS = {
     "wrong shape": (lambda s: {**s, "mlp_extractor.policy_net.0.weight": torch.zeros(32, 28)},
                     r"'mlp_extractor.policy_net.0.weight' has shape \[32, 28\], but .* \[64, 64\]\) needs \[64, 28\]"),
     "garbage": (None, r"policy.pt: not a weights-only state dict"),
+    "NaN weights": (lambda s: {**s, "log_std": torch.full_like(s["log_std"], float("nan"))},
+                    r"policy.pt: 'log_std' holds \d+ non-finite value\(s\) \(NaN or inf\): a corrupt or diverged"),
 }  # fmt: skip
 
 

@@ -5,8 +5,8 @@ Layers, lowest first (a module may import its own layer and the layers below it,
 =====  ==========================================================================================================
 rank   modules
 =====  ==========================================================================================================
-0      foundation: ``_config``, ``_vmath``, ``_borrow``, ``_structs``, ``_plot``, ``_compile``, ``signals``,
-       ``metrics``, ``gait``
+0      foundation: ``_config``, ``_vmath``, ``_borrow``, ``_structs``, ``_plot``, ``_compile``, ``_limits``,
+       ``signals``, ``metrics``, ``gait``
 1      ``body`` (physics), ``neural`` (spinal neurons), ``bg`` (basal ganglia) — none knows the others
 2      ``loop`` (composes body and neural), ``render`` (draws a body) — neither knows the other
 3      ``impairments``, ``tasks`` (both act on a loop; neither knows the other)
@@ -29,7 +29,8 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "nms_gym"
 RANKS = {
-    "_config": 0, "_vmath": 0, "_borrow": 0, "_structs": 0, "_plot": 0, "_compile": 0, "signals": 0, "metrics": 0,
+    "_config": 0, "_vmath": 0, "_borrow": 0, "_structs": 0, "_plot": 0, "_compile": 0, "_limits": 0, "signals": 0,
+    "metrics": 0,
     "gait": 0,
     "body": 1, "neural": 1, "bg": 1,
     "loop": 2, "render": 2,

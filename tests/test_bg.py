@@ -178,8 +178,8 @@ def test_bad_t_end_cortex_and_stepper_inputs_are_named() -> None:
 
 
 def test_divergence_is_reported_not_silent() -> None:
-    with pytest.raises(BGDivergenceError):
-        simulate_bg(BGParams(), 0.1, DT, cortex=1e308)
+    with pytest.raises(BGDivergenceError):  # (cortical rates are bounded: an absurd weight instead)
+        simulate_bg(BGParams(w_CS_healthy=1e308, w_CS_depleted=1e308), 0.1, DT)
     circ = BGCircuit(BGParams(), n_envs=3)
     circ.step()
     with pytest.raises(BGDivergenceError, match="env 0"):

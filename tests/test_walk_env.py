@@ -266,7 +266,7 @@ def test_the_aid_curriculum_lowers_the_aid_on_success_and_raises_it_on_failure()
 
 
 def test_a_long_episode_is_not_allocated_up_front():
-    env = gym.make("nms_gym/Walk-v0", max_episode_steps=10**12, episode_steps=10**12)
+    env = gym.make("nms_gym/Walk-v0", max_episode_steps=10**12, episode_steps=10**7)  # (the longest accepted)
     env.reset(seed=0)
     assert env.unwrapped.engine.task.kernel_state.trace.nbytes < 2e6  # 10,001 steps x 20 columns, grown on demand
 

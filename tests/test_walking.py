@@ -311,7 +311,7 @@ def test_nms_gym_walk_rejects_a_negative_aid(tmp_path, capsys):
     from nms_gym.cli import main
 
     assert main(["walk", "--out", str(tmp_path), "--aid", "-0.5", "--quick"]) == 2
-    assert "WalkExperiment.aid" in capsys.readouterr().err
+    assert "nms-gym walk: error: --aid: expected a level in [0, 1]" in capsys.readouterr().err
 
 
 def test_a_free_body_network_without_speeds_starts_at_rest_upright():

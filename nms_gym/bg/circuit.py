@@ -18,8 +18,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import brentq
 
+from nms_gym._limits import check_recording
 from nms_gym.bg import _kernel as K
-from nms_gym.bg.params import DBS, NUCLEI, BGParams
+from nms_gym.bg.params import DBS, MAX_RATE, NUCLEI, BGParams
 
 __all__ = [
     "RATE_NAMES",
@@ -270,7 +271,7 @@ class BGCircuit:
         self._rec = np.zeros((1, K.N_REC, c, n))
         self._gpi = np.zeros((c, n))
         self._soma = np.zeros((c, n))
-        self._seed = seed
+        self._seed = _check_seed("seed", seed)
         self.step_index = 0
         self._band = None
         if band is not None:
@@ -364,6 +365,7 @@ class BGCircuit:
             d = self._dopamine.copy()
             d[sel] = np.broadcast_to(np.asarray(dopamine, dtype=np.float64), (self.n_envs,))[sel]
             self.set_dopamine(d)
+        _check_seed("seed", seed)
         if seed is not None or not hasattr(self, "_rng"):
             self._rng = np.random.default_rng(self._seed if seed is None else seed)
         if self.noise_streams == "per_env":
@@ -534,6 +536,15 @@ def _raise_divergence(u: np.ndarray, eta: np.ndarray, t: float) -> None:
 
 
 # ----------------------------------------------------------------------------------------------------------------------
+def _check_seed(name: str, seed: object) -> int | None:
+    """A generator seed: None or an integer >= 0 (numpy's rule), the argument named when it is not."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"{name}: expected None or an integer >= 0, got {seed!r}")
+    return int(seed)
+
+
 def _cortex_series(cortex: object, t: np.ndarray, n_ch: int, default: float) -> np.ndarray:
     """The cortical rate at the step times ``t`` (left points), shape (len(t), n_ch)."""
     n = t.size
@@ -544,10 +555,13 @@ def _cortex_series(cortex: object, t: np.ndarray, n_ch: int, default: float) -> 
         for k, tk in enumerate(t):
             try:
                 out[k] = np.broadcast_to(np.asarray(cortex(float(tk)), dtype=np.float64), (n_ch,))
-            except ValueError:
+            except (TypeError, ValueError):
                 raise ValueError(f"cortex: the callable must return a scalar or shape ({n_ch},)") from None
     else:
-        a = np.asarray(cortex, dtype=np.float64)
+        try:
+            a = np.asarray(cortex, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"cortex: expected None, a callable or numbers (spikes/s), got {cortex!r}") from None
         if a.ndim == 0 or a.shape == (n_ch,):
             out = np.broadcast_to(a, (n, n_ch)).copy()
         elif a.shape in ((n + 1, n_ch), (n + 1,)):
@@ -559,6 +573,9 @@ def _cortex_series(cortex: object, t: np.ndarray, n_ch: int, default: float) -> 
             )
     if not np.all(np.isfinite(out)):
         raise ValueError("cortex: values must be finite")
+    if np.any(out < 0.0) or np.any(out > MAX_RATE):
+        raise ValueError(f"cortex: rates must lie in [0, {MAX_RATE:g}] spikes/s, got values in "
+                         f"[{out.min():g}, {out.max():g}]")  # fmt: skip
     return out
 
 
@@ -598,6 +615,7 @@ def simulate_bg(
     if not isinstance(params, BGParams):
         raise TypeError(f"params: expected BGParams, got {type(params).__name__}")
     dt = _check_dt(dt)
+    _check_seed("seed", seed)
     if isinstance(t_end, bool) or not isinstance(t_end, int | float | np.floating | np.integer):
         raise ValueError(f"t_end: expected a number of seconds, got {t_end!r}")
     t_end = float(t_end)
@@ -607,6 +625,8 @@ def simulate_bg(
     if dbs is not None and not isinstance(dbs, DBS):
         raise TypeError(f"dbs: expected DBS or None, got {type(dbs).__name__}")
     n_ch = params.n_channels
+    check_recording("simulate_bg", f"t_end = {t_end:g} s at dt = {dt:g} s", n + 1, 8 * (1 + 3 * K.N_REC * n_ch + n_ch),
+                    "shorten t_end or raise dt")
     t = np.arange(n + 1) * dt
     cx_all = _cortex_series(cortex, t[:-1], n_ch, params.cortex_rate)
     circ = BGCircuit(params, n_envs=1, dt=dt, control_dt=dt, seed=seed)

@@ -34,6 +34,11 @@ NUCLEI = K.NUCLEI
 """Population names in the kernel's order: ``("D1", "D2", "STN", "GPe", "GPi", "Thal")``."""
 
 # delay field names in the kernel's D_* order
+MAX_RATE = 1000.0
+"""spikes/s, the highest firing rate an input may ask for: a neuron's absolute refractory period is about 1 ms."""
+MAX_DELAY_S = 0.02
+"""s, the longest transmission delay accepted: the circuit's axonal + synaptic delays are 1-12 ms [HTB 2010 Table 1;
+Pavlides et al. 2015]; beyond this the STN-GPe loop's resonance moves out of the beta band it models [design]."""
 _DELAY_FIELDS = ("T_SG", "T_GS", "T_GG", "T_D2G", "T_D1GPi", "T_SGPi", "T_GGPi", "T_GPiThal")
 
 
@@ -209,6 +214,14 @@ class BGParams:
         for name in ("lambda_healthy", "lambda_depleted"):
             if not -1.0 < getattr(self, name) < 1.0:
                 raise ConfigError(f"{owner}.{name}: must lie in (-1, 1), got {getattr(self, name)!r}")
+        if self.cortex_rate > MAX_RATE:
+            raise ConfigError(f"{owner}.cortex_rate: must be at most {MAX_RATE:g} spikes/s (a neuron's refractory "
+                              f"period), got {self.cortex_rate!r}")  # fmt: skip
+        for name in _DELAY_FIELDS:
+            if getattr(self, name) > MAX_DELAY_S:
+                raise ConfigError(f"{owner}.{name}: a transmission delay of the circuit is a few ms (at most "
+                                  f"{MAX_DELAY_S * 1e3:g} ms here: longer ones make another oscillator), got "
+                                  f"{getattr(self, name)!r} s")  # fmt: skip
         if not 0.0 <= self.stn_diffuse <= 1.0:
             raise ConfigError(f"{owner}.stn_diffuse: must lie in [0, 1], got {self.stn_diffuse!r}")
         if not 0.0 < self.dbs_release <= 1.0:

@@ -99,9 +99,10 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .._limits import check_recording
 from . import kernels as K
 from . import layout
-from .model import Gait2de
+from .model import Gait2de, _real
 from .params import S_CE_W
 
 DEFAULT_DT = 1e-3  # s, ROS2 step (max joint-angle error: 0.0046 rad on the 3 s held hip swing, 2 ms gives 0.019;
@@ -178,7 +179,7 @@ def simulate(
         raise TypeError(f"model: expected Gait2de, got {type(model).__name__}")
     if method not in METHODS:
         raise ValueError(f"method: expected one of {sorted(METHODS)}, got {method!r}")
-    x = np.array(x0, dtype=np.float64)
+    x = _real("x0", x0).copy()
     if x.shape != (layout.NSTATES,):
         raise ValueError(f"x0: expected shape (50,), got {x.shape}")
     if not np.all(np.isfinite(x)):
@@ -188,11 +189,14 @@ def simulate(
         bad = [layout.STATE_NAMES[layout.LCE.start + i] for i in np.flatnonzero(x[layout.LCE] <= 0.0)]
         raise ValueError(f"x0: CE lengths (Lce/Lceopt) must be positive, got non-positive entries {bad}")
     for name, val in (("t_end", t_end), ("sample_dt", sample_dt)):
-        if not (isinstance(val, int | float | np.floating | np.integer) and np.isfinite(val) and val > 0):
+        if isinstance(val, bool) or not (isinstance(val, int | float | np.floating | np.integer) and np.isfinite(val)
+                                         and val > 0):  # fmt: skip
             raise ValueError(f"{name}: expected a positive finite number of seconds, got {val!r}")
     nsamp = round(t_end / sample_dt)
     if nsamp < 1 or abs(nsamp * sample_dt - t_end) > 1e-9 * max(1.0, t_end):
         raise ValueError(f"t_end: must be a positive multiple of sample_dt={sample_dt} s, got {t_end}")
+    check_recording("simulate", f"t_end = {t_end:g} s at sample_dt = {sample_dt:g} s", nsamp + 1,
+                    8 * (layout.NSTATES + 1), "shorten t_end or raise sample_dt")
     if dt is None:
         dt = RK4_DT if method == "rk4" else DEFAULT_DT
     if not (np.isfinite(dt) and dt > 0):

@@ -34,6 +34,17 @@ class DynamicsOutput(NamedTuple):
     joint_moments: np.ndarray
 
 
+
+def _real(name: str, value: object) -> np.ndarray:
+    """``value`` as a C-contiguous float64 array; anything but real numbers (complex, text, objects, booleans) is
+    refused naming the argument, rather than cast."""
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        return np.ascontiguousarray(value)
+    a = np.asarray(value)
+    if a.dtype.kind not in "fiu":
+        raise ValueError(f"{name}: expected real numbers, got {a.dtype} values ({type(value).__name__})")
+    return np.ascontiguousarray(a, dtype=np.float64)
+
 class Gait2de:
     """Van den Bogert's gait2de: a sagittal 9-DOF, 7-segment, 16-muscle body (75 kg, 1.8 m).
 
@@ -105,8 +116,8 @@ class Gait2de:
             ValueError: wrong shapes (naming the argument and the expected shape), inputs outside the domain (naming
                 the argument and the entries), or finite inputs for which the model's outputs are not finite.
         """
-        x = np.ascontiguousarray(x, dtype=np.float64)
-        u = np.ascontiguousarray(u, dtype=np.float64)
+        x = _real("x", x)
+        u = _real("u", u)
         if x.shape == _ONE_X and u.shape == _ONE_U and M is None:  # fast path: one state, no loads
             out = np.empty(K.NOUT)
             code = K.dyn_one(x, u, self._zeros_m[0], False, self.packed, out, out, False)
@@ -117,7 +128,7 @@ class Gait2de:
             _check_shape("x", x, (layout.NSTATES,))
             _check_shape("u", u, (layout.NMUS,))
             has_m = M is not None
-            m = np.ascontiguousarray(M, dtype=np.float64) if has_m else self._zeros_m[0]
+            m = _real("M", M) if has_m else self._zeros_m[0]
             if has_m:
                 _check_shape("M", m, (layout.NDOF,))
             out = np.empty(K.NOUT)
@@ -133,7 +144,7 @@ class Gait2de:
         X = np.ascontiguousarray(x).reshape(n, layout.NSTATES)
         U = np.ascontiguousarray(u).reshape(n, layout.NMUS)
         if has_m:
-            m = np.asarray(M, dtype=np.float64)
+            m = _real("M", M)
             _check_shape("M", m, (*lead, layout.NDOF))
             MM = np.ascontiguousarray(m).reshape(n, layout.NDOF)
         else:
@@ -146,12 +157,12 @@ class Gait2de:
 
     def lce_jacobian_diagonal(self, x: np.ndarray, u: np.ndarray, M: np.ndarray | None = None) -> np.ndarray:
         """d(dLce_i/dt)/dLce_i (1/s) for each muscle at one state: the scalar Jacobians the integrator uses."""
-        x = np.ascontiguousarray(x, dtype=np.float64)
-        u = np.ascontiguousarray(u, dtype=np.float64)
+        x = _real("x", x)
+        u = _real("u", u)
         _check_shape("x", x, (layout.NSTATES,))
         _check_shape("u", u, (layout.NMUS,))
         has_m = M is not None
-        m = np.ascontiguousarray(M, dtype=np.float64) if has_m else self._zeros_m[0]
+        m = _real("M", M) if has_m else self._zeros_m[0]
         out = np.empty(K.NOUT)
         jd = np.empty(K.NJD)
         code = K.dyn_one(x, u, m, has_m, self.packed, out, jd, True)
@@ -167,17 +178,17 @@ class Gait2de:
         Solves F_SEE(Lce) = a F_iso(Lce) + F_PEE(Lce) per muscle by bisection on [0.1, 3] Lceopt (70 halvings,
         batched over the leading axes).
         """
-        q = np.asarray(q, dtype=np.float64)
+        q = _real("q", q)
         if q.shape[-1:] != (layout.NDOF,):
             raise ValueError(f"q: expected shape (..., {layout.NDOF}), got {q.shape}")
         lead = q.shape[:-1]
-        a = np.broadcast_to(np.asarray(a, dtype=np.float64), (*lead, layout.NMUS))
+        a = np.broadcast_to(_real("a", a), (*lead, layout.NMUS))
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(a))):
             raise ValueError("equilibrium_lce: q and a must be finite")
         x = np.zeros((math.prod(lead), layout.NSTATES))
         x[:, layout.Q] = q.reshape(-1, layout.NDOF)
         x[:, layout.ACT] = a.reshape(-1, layout.NMUS)
-        u = np.ascontiguousarray(a.reshape(-1, layout.NMUS))
+        u = np.array(a.reshape(-1, layout.NMUS), order="C")  # (a writable copy: one compiled signature)
         lce = np.empty((x.shape[0], layout.NMUS))
         # dLce/dt decreases through zero as Lce grows (tendon slackens, PEE stretches)
         K.equilibrium_lce_batch(x, u, self.packed, 0.1, 3.0, 70, lce)

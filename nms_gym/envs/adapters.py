@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import sys
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -24,6 +25,8 @@ CONTROL_DT = 0.02  # s, default control period (50 Hz)
 
 
 def _merge_task_params(task: dict | None, initial_noise: float | None) -> dict | None:
+    if task is not None and not isinstance(task, Mapping):
+        raise ValueError(f"task: expected a mapping of the task's parameters (its TOML's keys) or None, got {task!r}")
     params = dict(task or {})
     if initial_noise is not None:
         params["initial_noise"] = initial_noise
@@ -121,8 +124,6 @@ class NmsEnv(gym.Env):
                 f"render_mode: expected one of {self.metadata['render_modes']} or None, got {render_mode!r}"
             )
         self.render_mode = render_mode
-        if episode_steps is not None and (not isinstance(episode_steps, int) or episode_steps < 1):
-            raise ValueError(f"episode_steps: expected a positive integer or None, got {episode_steps!r}")
         _check_initial_noise(initial_noise)
         name = task_name or type(self).task_name
         self._cfg = EngineConfig(name, control_dt, substep, impairments, _merge_task_params(task, initial_noise),

@@ -129,7 +129,10 @@ def _from_entry(entry: Any, calibration: str) -> Impairment:
     if isinstance(entry, ImpairmentSpec):
         return make_impairment(entry.name, entry.severity, calibration=calibration, **entry.params)
     if isinstance(entry, str):
-        name, _, sev = entry.partition(":")
+        name, colon, sev = entry.partition(":")
+        if colon and not sev:
+            raise ValueError(f"impairments: {entry!r} names no severity after ':'; write {name!r} (moderate) or "
+                             f"'{name}:<severity>' with a severity of {list(SEVERITIES)}")  # fmt: skip
         if sev and sev not in SEVERITIES:
             raise ValueError(f"{entry!r}: unknown severity {sev!r}; valid are {list(SEVERITIES)}")
         return make_impairment(name, sev or "moderate", calibration=calibration)

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._limits import check_recording
 from .._structs import kernel_for
 from ..body import Gait2de, Gait2deParams, layout
 from ..body.aid import AidParams
@@ -242,8 +243,8 @@ class ClosedLoop:
         if n >= PARALLEL_MIN_ROWS and self.threads > 1:
             bad = self._advance_threads(state, cmd, mods, nsub)
         else:
-            run = self._run1 if n == 1 else self._run
-            bad = run(self.body.handle, state, cmd, self.network, mods, self.h, nsub)
+            args = (self.body.handle, state, cmd, self.network, mods, self.h, nsub)
+            bad = self._run1(*args) if n == 1 else self._run_rows(*args, 0, n)  # (loop_run's call, one kernel less)
         if bad >= 0:
             raise ValueError(
                 f"sensor_delay: expected 0..{HIST_LEN - 1} substeps ({(HIST_LEN - 1) * self.h:g} s), "
@@ -294,7 +295,7 @@ class ClosedLoop:
         for i, p in enumerate(packs):
             cmd[0, i, : len(p)] = p
         for name, val in (("t_end", t_end), ("sample_dt", sample_dt)):
-            if not (isinstance(val, int | float) and np.isfinite(val) and val > 0):
+            if isinstance(val, bool) or not (isinstance(val, int | float) and np.isfinite(val) and val > 0):
                 raise ValueError(f"{name}: expected a positive finite number of seconds, got {val!r}")
         nsamp = round(t_end / sample_dt)
         nsub = round(sample_dt / self.h)
@@ -302,6 +303,8 @@ class ClosedLoop:
             raise ValueError(f"t_end: must be a positive multiple of sample_dt={sample_dt}, got {t_end}")
         if nsub < 1 or abs(nsub * self.h - sample_dt) > 1e-12:
             raise ValueError(f"sample_dt: must be a multiple of the substep {self.h} s, got {sample_dt}")
+        check_recording("ClosedLoop.simulate", f"t_end = {t_end:g} s at sample_dt = {sample_dt:g} s", nsamp + 1,
+                        8 * (self.ny + 2 * layout.NMUS + self.n_cpg * NLAY + 1), "shorten t_end or raise sample_dt")
         mods = LoopModifiers.neutral(1)
         st = self.initial_state(1)
         self.advance(st, cmd, mods, 0)  # outputs at t = 0

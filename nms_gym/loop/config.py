@@ -231,6 +231,9 @@ class LoopConfig:
     def named(cls, network: str) -> LoopConfig:
         """A packaged network by name (:meth:`packaged`), or a network file by path (one with a ``/`` or ending in
         ``.toml``; :meth:`from_toml`)."""
+        if not isinstance(network, str) or not network.strip():
+            raise ValueError(f"network: expected a packaged network name {list(PACKAGED_NETWORKS)} or the path of a "
+                             f"network file, got {network!r}")  # fmt: skip
         if "/" in network or network.endswith(".toml"):
             return cls.from_toml(network)
         return cls.packaged(network)

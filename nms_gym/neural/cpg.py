@@ -31,6 +31,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike
 
+from nms_gym._limits import check_recording
 from nms_gym._vmath import vlogistic, vtanh
 from nms_gym.neural.params import (
     C_ALPHA_MLR,
@@ -470,6 +471,8 @@ def simulate_cpg(
     if dt > span * (1.0 + 1e-9):
         raise ValueError(f"simulate_cpg: dt ({dt:g} s) must not exceed the simulated span t_end - t0 ({span:g} s)")
     n_steps = max(1, math.ceil(span / dt - 1e-9))
+    check_recording("simulate_cpg", f"t_end - t0 = {span:g} s at dt = {dt:g} s", n_steps + 1,
+                    16 * (1 + N_CPG_STATES + N_LAYER_OUTPUTS + 3), "shorten t_end or raise dt")
     y_init = params.y0 if y0 is None else np.array(y0, dtype=np.float64)
     if y_init.shape != (N_CPG_STATES,) or not np.all(np.isfinite(y_init)):
         raise ValueError(f"simulate_cpg: y0 must be 4 finite numbers [V_F, q_F, V_E, q_E], got {y0!r}")

@@ -15,6 +15,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
+from .._limits import check_recording
 from ..metrics import METRIC_NAMES, clinical_metrics
 
 PREALLOCATED_STEPS = 10_000
@@ -61,6 +62,8 @@ def swing_arrays(n: int, control_dt: float, mean_tau: float, history_s: float, e
     episode ``trace``, sized to ``episode_steps`` (else ``trace_chunk``) control steps; :func:`reset_swing` starts
     them."""
     history = math.ceil(history_s / control_dt) + 2
+    if episode_steps:
+        check_trace(n, episode_steps, 8)
     capacity = (min(episode_steps, PREALLOCATED_STEPS) if episode_steps else trace_chunk) + 1
     return {
         "dt": float(control_dt),
@@ -91,13 +94,31 @@ def reset_swing(ks: Any, rows: np.ndarray, angle: np.ndarray) -> None:
     ks.trace[rows, 0] = angle
 
 
+def check_trace(n: int, steps: int, bytes_per_step: int) -> None:
+    """Refuse an episode trace of ``steps`` steps for ``n`` rows above the recording limit
+    (:func:`nms_gym._limits.check_recording`), naming ``episode_steps``."""
+    check_recording("the episode trace", f"episode_steps = {steps:,} for {n} env(s)", n * (steps + 1),
+                    bytes_per_step, "shorten the episodes (episode_steps, max_episode_steps) or use fewer envs")
+
+
+def grown_capacity(cap: int, max_steps: int, trace_chunk: int) -> int:
+    """The next capacity of a trace that must hold step ``max_steps``: doubled (at least ``trace_chunk`` more), so
+    that an episode of N steps copies its trace O(log N) times, not O(N / chunk)."""
+    new = cap
+    while new < max_steps:
+        new += max(trace_chunk, new)
+    return new
+
+
 def grown_trace(ks: Any, max_steps: int, trace_chunk: int) -> Any:
-    """``ks`` itself if its trace holds step ``max_steps``, else a copy whose trace is ``trace_chunk`` steps longer
-    (the recorded part kept)."""
+    """``ks`` itself if its trace holds step ``max_steps``, else a copy whose trace is long enough
+    (:func:`grown_capacity`; the recorded part kept). A growth beyond the recording limit is refused."""
     cap = ks.trace.shape[1] - 1
     if max_steps <= cap:
         return ks
-    grown = np.zeros((ks.trace.shape[0], cap + 1 + trace_chunk))
+    new = grown_capacity(cap, max_steps, trace_chunk)
+    check_trace(ks.trace.shape[0], new, 8)
+    grown = np.zeros((ks.trace.shape[0], new + 1))
     grown[:, : cap + 1] = ks.trace
     return ks._replace(trace=grown)
 

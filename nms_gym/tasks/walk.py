@@ -63,7 +63,7 @@ from ..gait import GaitRecording, detect_events, gait_metrics, gait_reference
 from ..loop import LoopConfig, LoopState
 from ..loop.closed_loop import PARALLEL_MIN_ROWS
 from ..neural.command import COMMAND
-from ._swing import PREALLOCATED_STEPS
+from ._swing import PREALLOCATED_STEPS, check_trace, grown_capacity
 from .base import (
     COMMAND_MODES,
     ObsEntry,
@@ -250,7 +250,7 @@ def _evaluate(ks, y, u, i, xs, us, ms, out, jd):
         xs[k] = y[i, k]
     for k in range(us.shape[0]):
         us[k] = u[i, k]
-    dyn_one(xs, us, ms, False, ks.P, out, jd, False)
+    dyn_one(xs, us, ms, bool(False), ks.P, out, jd, bool(False))  # noqa: UP018 (non-literal: body.kernels)
     for k in range(6):
         ks.grf[i, k] = out[O_GRF + k]
     g = ks.aid[i]
@@ -405,6 +405,8 @@ class WalkTask(Task):
         self.observations = walk_observations(tuple(c.name for c in loop.config.cpgs), self.action_names)
         scale, low, high = observation_bounds(self.observations)
         p = params
+        if episode_steps:
+            check_trace(n, episode_steps, 8 * N_TRACE)
         cap = (min(episode_steps, PREALLOCATED_STEPS) if episode_steps else TRACE_CHUNK) + 1
         bp = loop.body.params
         aid_pack = pack_aid(loop.body.aid, bp) if self.has_aid else np.zeros(10)
@@ -462,10 +464,12 @@ class WalkTask(Task):
         ks = self.kernel_state
         cap = ks.trace.shape[1] - 1
         if max_steps > cap:
-            grown = np.zeros((ks.trace.shape[0], cap + 1 + TRACE_CHUNK, N_TRACE))
+            new = grown_capacity(cap, max_steps, TRACE_CHUNK)
+            check_trace(ks.trace.shape[0], new, 8 * N_TRACE)
+            grown = np.zeros((ks.trace.shape[0], new + 1, N_TRACE))
             grown[:, : cap + 1] = ks.trace
             self.kernel_state = ks._replace(trace=grown)
-            self.step_capacity = cap + TRACE_CHUNK
+            self.step_capacity = new
 
     def prepare_step(self, state: LoopState) -> None:
         """Evaluate every row's body (ground reaction, stick points, the aid's loads) in the loop's threads when the
