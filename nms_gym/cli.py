@@ -153,6 +153,15 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+_WALK_FLAGS = {"network": "--network", "duration_s": "--duration", "aid": "--aid", "sigma_s": "--sigma-s",
+               "alpha_mlr": "--alpha-mlr"}  # (WalkExperiment's fields that nms-gym walk sets)
+
+
+def _walk_experiment_doc(exp) -> dict:
+    """The experiment as metrics.json records it (the measured window's start resolved)."""
+    return {**dataclasses.asdict(exp), "settle_s": exp.settle}
+
+
 def cmd_walk(args: argparse.Namespace) -> int:
     from .walking import (
         WalkExperiment,
@@ -170,8 +179,10 @@ def cmd_walk(args: argparse.Namespace) -> int:
         exp = WalkExperiment(network=args.network, duration_s=args.duration, aid=args.aid, sigma_s=args.sigma_s,
                              alpha_mlr=args.alpha_mlr)  # fmt: skip
     except ValueError as exc:  # name the flag, not the field
-        raise UsageError(str(exc).replace("WalkExperiment.duration_s", "--duration").replace(
-            "WalkExperiment.", "--").replace("_", "-")) from None  # fmt: skip
+        message = str(exc)
+        for field, flag in _WALK_FLAGS.items():
+            message = message.replace(f"WalkExperiment.{field}:", f"{flag}:")
+        raise UsageError(message) from None
     cfg = exp.config()  # the network file: read and checked here, before anything runs
     exp.check_recording(cfg)
     if not args.quick:
@@ -185,14 +196,14 @@ def cmd_walk(args: argparse.Namespace) -> int:
     metrics: dict = walk_metrics(run)
     metrics["fall_reason"] = run.fall_reason
     if run.interrupted:
-        path = _write_partial(out, {"experiment": dataclasses.asdict(exp), "interrupted_at_s": run.walked_s,
+        path = _write_partial(out, {"experiment": _walk_experiment_doc(exp), "interrupted_at_s": run.walked_s,
                                     "metrics": metrics})  # fmt: skip
         print(f"nms-gym: interrupted at t = {run.walked_s:.2f} s of {exp.duration_s:g} s; wrote {path} (partial)",
               file=sys.stderr)  # fmt: skip
         return EXIT_INTERRUPTED
     print(f"walked {run.walked_s:.2f} of {exp.duration_s:g} s in {wall:.2f} s ({run.walked_s / wall:.0f}x real time)"
           + (f"; fell: {run.fall_reason}" if run.fell else ""))  # fmt: skip
-    args.partial = (out, {"experiment": dataclasses.asdict(exp), "metrics": metrics,
+    args.partial = (out, {"experiment": _walk_experiment_doc(exp), "metrics": metrics,
                           "interrupted_during": "the figures or the studies (aid search, pushes, command sweep)"})
     paths = write_walk_figures(run, out)
     try:
@@ -209,7 +220,7 @@ def cmd_walk(args: argparse.Namespace) -> int:
         extra["command_sweep"] = rows
         paths.append(_write_sweep(rows, out))
     sigma_used = [c.sigma_s for c in exp.commands(run.loop)]
-    doc = {"experiment": {**dataclasses.asdict(exp), "aid": run.aid.aid if run.aid else 0.0,
+    doc = {"experiment": {**_walk_experiment_doc(exp), "aid": run.aid.aid if run.aid else 0.0,
                           "sigma_s_per_cpg": sigma_used},
            "metrics": metrics, **extra}  # fmt: skip
     args.partial = None

@@ -759,10 +759,11 @@ def dyn_one(x, u, M, has_M, P, out, jd, want_jd):
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
-def _block_scratch():
-    """The blocks of one :func:`dyn_lanes` call on LANES states: (X, U, M (zeros), OUT, JD, WS, BAD)."""
-    return (np.empty((NSTATES, LANES)), np.empty((NMUS, LANES)), np.zeros((NDOF, LANES)), np.empty((NOUT, LANES)),
-            np.empty((NJD, LANES)), np.empty((NWORK, LANES)), np.empty(LANES))  # fmt: skip
+def _block_scratch(width):
+    """The blocks of one model evaluation on ``width`` lanes (LANES, or 1 for :func:`eval_lane1`): (X, U, M (zeros),
+    OUT, JD, WS, BAD, the aid gains (ones))."""
+    return (np.empty((NSTATES, width)), np.empty((NMUS, width)), np.zeros((NDOF, width)), np.empty((NOUT, width)),
+            np.empty((NJD, width)), np.empty((NWORK, width)), np.empty(width), np.ones(width))  # fmt: skip
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
@@ -784,9 +785,8 @@ def dyn_batch(X, U, MM, has_M, P, OUT):
     LANES states. Returns (-1, OK), or the first row whose evaluation failed and its code (:func:`_check_evaluation`;
     every row is evaluated)."""
     n = X.shape[0]
-    xb, ub, mb, ob, jdb, ws, bad = _block_scratch()
+    xb, ub, mb, ob, jdb, ws, bad, gain = _block_scratch(LANES)
     acc = np.empty(LANES)
-    gain = np.ones(LANES)
     first = -1
     code = OK
     for e0 in range(0, n, LANES):
@@ -811,14 +811,7 @@ def equilibrium_lce_batch(X, U, P, lo0, hi0, niter, LCE_OUT):
     decreases through zero as Lce grows), one state at a time through :func:`eval_lane1` (muscles only): the
     one-state model that a single env's first reset compiles anyway (the lane version gives the same bits)."""
     n = X.shape[0]
-    xb = np.empty((NSTATES, 1))
-    ub = np.empty((NMUS, 1))
-    mb = np.zeros((NDOF, 1))
-    ob = np.empty((NOUT, 1))
-    jdb = np.empty((NJD, 1))
-    ws = np.empty((NWORK, 1))
-    bad = np.empty(1)
-    gain = np.ones(1)
+    xb, ub, mb, ob, jdb, ws, bad, gain = _block_scratch(1)
     lo = np.empty(NMUS)
     hi = np.empty(NMUS)
     for e in range(n):
@@ -1035,16 +1028,10 @@ def simulate_body(x, UT, MT, has_M, P, h, nsteps, nsub, method, XS, s0):
     state).
     """
     X = x.reshape((NSTATES, 1))
-    out = np.empty((NOUT, 1))
-    jd = np.empty((NJD, 1))
+    _, ub, mb, out, jd, ws, bad, gain = _block_scratch(1)
     k1 = np.zeros((NSTATES, 1))
     y2 = np.zeros((NSTATES, 1))
     r = np.zeros((NSTATES, 1))
-    ub = np.empty((NMUS, 1))
-    mb = np.zeros((NDOF, 1))
-    ws = np.empty((NWORK, 1))
-    bad = np.empty(1)
-    gain = np.ones(1)
     acc = np.zeros((4, 1))
     xprev = np.empty(NSTATES)
     for n in range(nsteps):
