@@ -117,9 +117,10 @@ def configure_cache() -> Path | None:
         pass
     return folder
 
-FIRST_COMPILE_S = (60, 120)
-"""s, how long the first compilation of the kernels one env needs takes on a 2-core x86-64 machine (measured: 45-95
-s to the first reset of HipSwing-v1 or Walk-v0 from a cold cache; ``nms-gym warmup``, every kernel: about 3 min)."""
+FIRST_COMPILE_S = (30, 75)
+"""s, how long the first compilation of the kernels one env needs takes on a 2-core x86-64 machine (measured from a
+cold cache, 2026-12-24: 33-39 s to the first reset of HipSwing-v1, 70 s to Walk-v0's; ``nms-gym warmup``, every
+kernel: about 2.5 min)."""
 SLOW_COMPILE_S = 1.0
 """s, a kernel whose compilation takes longer than this is logged as it finishes (the progress of a cold start)."""
 _announced = False
