@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ast
 import hashlib
+import json
 import logging
 import os
 import shutil
@@ -68,11 +69,29 @@ def _package_imports(root: Path, path: Path) -> tuple[bool, set[Path]]:
     return uses_numba, found
 
 
+_MEMO = "nms_gym_kernel_sources.json"  # (in the package's __pycache__: the import graph of one source version)
+
+
 def kernel_sources(root: Path = _PACKAGE) -> list[Path]:
     """The source files whose contents compiled code may depend on: every module of the package that imports
     numba (the kernels), and every package module those import, transitively (the constants, tables and helpers a
-    kernel reads at compile time). The rest (the envs, the CLI, plotting) cannot change a compiled kernel."""
-    modules = {p: _package_imports(root, p) for p in root.rglob("*.py") if "__pycache__" not in p.parts}
+    kernel reads at compile time). The rest (the envs, the CLI, plotting) cannot change a compiled kernel.
+
+    Parsing the sources takes about 0.3 s, so the answer is kept in ``__pycache__`` under a hash of every source
+    (any edit re-parses; an unwritable install parses at each import)."""
+    files = sorted(p for p in root.rglob("*.py") if "__pycache__" not in p.parts)
+    digest = hashlib.sha256()
+    for path in files:
+        digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
+    key = digest.hexdigest()
+    memo = root / "__pycache__" / _MEMO
+    try:
+        data = json.loads(memo.read_text())
+        if data.get("key") == key:
+            return [root / rel for rel in data["files"]]
+    except (OSError, ValueError, TypeError, KeyError):
+        pass
+    modules = {p: _package_imports(root, p) for p in files}
     todo = [p for p, (uses_numba, _) in modules.items() if uses_numba]
     seen: set[Path] = set()
     while todo:
@@ -80,7 +99,13 @@ def kernel_sources(root: Path = _PACKAGE) -> list[Path]:
         if path not in seen:
             seen.add(path)
             todo.extend(q for q in modules[path][1] if q in modules and q not in seen)
-    return sorted(seen)
+    out = sorted(seen)
+    try:
+        memo.parent.mkdir(exist_ok=True)
+        memo.write_text(json.dumps({"key": key, "files": [str(p.relative_to(root)) for p in out]}))
+    except OSError:  # a read-only install
+        pass
+    return out
 
 
 def source_hash(root: Path = _PACKAGE) -> str:
