@@ -119,8 +119,8 @@ class TrainConfig:
         for name in ("total_timesteps", "n_envs", "eval_episodes", "torch_threads"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"TrainConfig.{name}: must be >= 1, got {getattr(self, name)}")
-        for name, most in (("n_envs", MAX_N_ENVS), ("eval_episodes", MAX_EVAL_EPISODES),
-                           ("torch_threads", os.cpu_count() or 1)):  # fmt: skip
+        for name, most in (("n_envs", MAX_N_ENVS), ("eval_episodes", MAX_EVAL_EPISODES)):  # (not torch_threads:
+            # a bundle trained on a larger machine must still load here)
             if getattr(self, name) > most:
                 raise ConfigError(f"TrainConfig.{name}: must be <= {most}, got {getattr(self, name)}")
         for name in ("eval_freq", "checkpoint_freq", "seed"):
