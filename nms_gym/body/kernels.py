@@ -697,11 +697,6 @@ def eval_lane1(X, U, MM, has_M, AG, P, OUT, JD, want_jd, WS, BAD, nl, full):
     _dyn_lanes_impl(X, U, MM, has_M, AG, P, OUT, JD, want_jd, WS, BAD, 1, full)
 
 
-def dyn_lanes(X, U, MM, has_M, P, OUT, JD, want_jd, WS, BAD, nl, full=True):
-    """:func:`eval_lanes` with the aid as packed (from Python: tests and studies)."""
-    eval_lanes(X, U, MM, bool(has_M), np.ones(X.shape[1]), P, OUT, JD, bool(want_jd), WS, BAD, int(nl), bool(full))
-
-
 @nb.njit(cache=True, error_model="numpy", inline="always")
 def _check_evaluation(X, U, OUT, BAD, b):
     """The code of lane ``b``'s evaluation: OK, NONFINITE_INPUT, OUT_OF_DOMAIN (an excitation outside

@@ -26,7 +26,7 @@ CONTROL_DT = 0.02  # s, default control period (50 Hz)
 
 def _merge_task_params(task: dict | None, initial_noise: float | None) -> dict | None:
     if task is not None and not isinstance(task, Mapping):
-        raise ValueError(f"task: expected a mapping of the task's parameters (its TOML's keys) or None, got {task!r}")
+        return task  # (not a mapping: the engine refuses it, naming ``task``)
     params = dict(task or {})
     if initial_noise is not None:
         params["initial_noise"] = initial_noise

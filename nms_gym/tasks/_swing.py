@@ -15,7 +15,9 @@ from typing import Any
 import numba as nb
 import numpy as np
 
+from .._config import ConfigError
 from .._limits import check_recording
+from ..loop import LoopConfig
 from ..metrics import METRIC_NAMES, clinical_metrics
 
 PREALLOCATED_STEPS = 10_000
@@ -53,6 +55,16 @@ def update_swing(i, angle, t, dt, alpha, hist, pos, filled, mean, prev, last_cro
             period_est[i] = tc - last_cross[i]
         last_cross[i] = tc
     prev[i] = angle
+
+
+def held_trunk_network(network: str) -> LoopConfig:
+    """The packaged network of a hip-swing task; a free body (a walking network) is refused: these tasks score a
+    held-trunk swing and have no fall check."""
+    cfg = LoopConfig.packaged(network)
+    if cfg.fixed_trunk is None:
+        raise ConfigError(f"network: {network!r} is a free body (a walking network): this task scores a "
+                          "held-trunk hip swing and has no fall check; walk with nms_gym/Walk-v0")
+    return cfg
 
 
 def swing_arrays(n: int, control_dt: float, mean_tau: float, history_s: float, episode_steps: int | None,

@@ -42,7 +42,7 @@ from .._config import ConfigError, from_mapping, override, read_toml
 from .._structs import KernelStruct, StructType, declare_struct
 from ..body import layout
 from ..loop import LoopConfig, LoopState
-from ._swing import grown_trace, reset_swing, swing_arrays, trace_metrics, update_swing
+from ._swing import grown_trace, held_trunk_network, reset_swing, swing_arrays, trace_metrics, update_swing
 from .base import ObsEntry, Task, TaskKernels, observation_bounds, register_task_kernels, write_observation
 
 __all__ = ["DBSParams", "DBSTask"]
@@ -209,11 +209,7 @@ class DBSTask(Task):
 
     @classmethod
     def loop_config(cls, params: DBSParams) -> LoopConfig:
-        cfg = LoopConfig.packaged(params.network)
-        if cfg.fixed_trunk is None:
-            raise ConfigError(f"network: {params.network!r} is a free body (a walking network): this task scores a "
-                              "held-trunk hip swing and has no fall check; walk with nms_gym/Walk-v0")
-        return cfg
+        return held_trunk_network(params.network)
 
     def __init__(self, params: DBSParams, loop, n: int, control_dt: float, episode_steps: int | None = None):
         super().__init__(params, loop, n, control_dt, episode_steps)

@@ -45,7 +45,7 @@ from .._structs import KernelStruct, StructType, declare_struct
 from ..body import layout
 from ..loop import LoopConfig, LoopState
 from ..loop.closed_loop import L_MN_E, L_MN_F, L_PF_E, L_PF_F
-from ._swing import grown_trace, reset_swing, swing_arrays, trace_metrics, update_swing
+from ._swing import grown_trace, held_trunk_network, reset_swing, swing_arrays, trace_metrics, update_swing
 from .base import ObsEntry, Task, TaskKernels, observation_bounds, register_task_kernels, write_observation
 
 __all__ = ["HipSwingParams", "HipSwingTask", "HipSwingV1Task"]
@@ -288,11 +288,7 @@ class HipSwingTask(Task):
 
     @classmethod
     def loop_config(cls, params: HipSwingParams) -> LoopConfig:
-        cfg = LoopConfig.packaged(params.network)
-        if cfg.fixed_trunk is None:
-            raise ConfigError(f"network: {params.network!r} is a free body (a walking network): this task scores a "
-                              "held-trunk hip swing and has no fall check; walk with nms_gym/Walk-v0")
-        return cfg
+        return held_trunk_network(params.network)
 
     def __init__(self, params: HipSwingParams, loop, n: int, control_dt: float, episode_steps: int | None = None):
         super().__init__(params, loop, n, control_dt, episode_steps)
