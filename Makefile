@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-rllib lint bench figures walk results walk-results clean clean-cache venv-myosuite
+.PHONY: demo test test-rllib lint bench figures walk results dbs-results walk-results clean clean-cache venv-myosuite
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -79,6 +79,14 @@ results: $(STAMP)
 	    --no-progress-bar --set seed=$$s --set env_id=\"nms_gym/HipSwing-PD-moderate-v1\" --set total_timesteps=1000000 \
 	    --set eval_freq=100000 || exit 1; done
 	$(BIN)/python agents/results.py runs --out docs/results
+
+# The README's DBS-v1 agents: PPO over 3 seeds x 1.5 M steps (about 6 min each here), then the table with every
+# baseline (docs/dbs_agents).
+dbs-results: $(STAMP)
+	for s in $(SEEDS); do \
+	  $(BIN)/python agents/train.py configs/agents/ppo_dbs.toml --out runs/dbs/ppo/DBS-v1/seed$$s --force --no-progress-bar \
+	    --set seed=$$s || exit 1; done
+	$(BIN)/python agents/results.py runs/dbs --out docs/dbs_agents
 
 # The README's Walk-v0 agents: PPO shared / per-leg, 3 seeds x 3 M steps (about 10.5 min each, two at a time on 2
 # cores), then the 60-s evaluations at aid 0.3-0 (docs/walk_agents)

@@ -28,7 +28,7 @@ COLUMNS = (
 )
 DBS_COLUMNS = (
     ("return", "task return", "{:.0f}"),
-    ("clinical_beta_rms", "STN beta RMS (spikes/s)", "{:.2f}"),
+    ("clinical_beta_rms", "electrode beta RMS (spikes/s)", "{:.2f}"),
     ("clinical_stimulation_energy", "stimulation energy (130 Hz, amplitude 1 = 1)", "{:.3f}"),
     ("clinical_dbs_amplitude", "mean amplitude", "{:.3f}"),
     ("clinical_dbs_frequency_hz", "mean frequency (Hz)", "{:.1f}"),

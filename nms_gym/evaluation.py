@@ -8,12 +8,15 @@ A *policy* is any callable mapping a batch of observations (n, n_obs) to a batch
 * hip-swing tasks: ``period_error`` / ``amplitude_error``, the mean relative tracking errors |P_est − P*|/P* and
   |A_est − A*|/A* over the steps after ``warmup_s`` (steps where no period has been measured yet count as error 1,
   as in the reward), and ``effort``, the mean over steps of the mean squared excitation of the two driven muscles;
-* ``clinical_*``: the episode's metrics from the env's final info (:mod:`nms_gym.metrics`; for ``DBS-v0`` also the
+* ``clinical_*``: the episode's metrics from the env's final info (:mod:`nms_gym.metrics`; for ``DBS-v1`` also the
   beta RMS, stimulation energy, amplitude and frequency).
 
 Baselines (:func:`baselines`): on the hip-swing ids :func:`constant_policy` (the seed paper's fixed MLR command:
-i_inj 0, σs 10, α_MLR 1, θ_MLR 0) and :func:`random_policy` (uniform random actions, seeded); on ``DBS-v0`` no
-stimulation, continuous 130 Hz stimulation at amplitude 0.5 (clinical open-loop DBS) and random settings.
+i_inj 0, σs 10, α_MLR 1, θ_MLR 0) and :func:`random_policy` (uniform random actions, seeded); on ``DBS-v1`` no
+stimulation, continuous 130 Hz stimulation at amplitude 0.5 (clinical open-loop DBS), the best constant of a grid
+(:func:`evaluate_constants`), single- and dual-threshold adaptive DBS on the electrode's beta
+(:func:`single_threshold_policy`, :func:`dual_threshold_policy`), a PID on it (:func:`pid_policy`) and random
+settings.
 """
 
 from __future__ import annotations
@@ -38,11 +41,100 @@ def neutral_action(dtype: type = np.float32) -> np.ndarray:
     return (2.0 * (command - COMMAND_LOW) / (COMMAND_HIGH - COMMAND_LOW) - 1.0).astype(dtype)
 
 
-DBS_130HZ_ACTION = np.array([0.0, 0.3], dtype=np.float32)
-"""``DBS-v0``'s action for continuous 130 Hz stimulation at amplitude 0.5 (the validation's setting, docs/bg):
-amplitude 0 + (0 + 1) / 2 · 1 = 0.5, frequency (0.3 + 1) / 2 · 200 Hz = 130 Hz."""
-NO_DBS_ACTION = np.array([-1.0, 0.3], dtype=np.float32)
-"""``DBS-v0``'s action for no stimulation (amplitude 0)."""
+def dbs_action(amplitude: float, frequency_hz: float) -> np.ndarray:
+    """The DBS envs' normalised action (2,) float32 for a stimulator setting (amplitude in [0, 1], frequency in Hz),
+    by the controller's action ranges (``nms_gym/upper/bg.toml``)."""
+    from .upper.bg import BGControllerParams
+
+    p = BGControllerParams.default()
+    phys = np.array([amplitude, frequency_hz], dtype=np.float64)
+    lo = np.array([p.dbs_amplitude_range[0], p.dbs_frequency_range[0]])
+    hi = np.array([p.dbs_amplitude_range[1], p.dbs_frequency_range[1]])
+    if not np.all((phys >= lo) & (phys <= hi)):
+        raise ValueError(f"dbs_action: amplitude and frequency must lie in {lo.tolist()} .. {hi.tolist()}, got "
+                         f"{phys.tolist()}")  # fmt: skip
+    return (2.0 * (phys - lo) / (hi - lo) - 1.0).astype(np.float32)
+
+
+DBS_130HZ_ACTION = dbs_action(0.5, 130.0)
+"""The DBS envs' action for continuous 130 Hz stimulation at amplitude 0.5 (clinical open-loop DBS; docs/bg)."""
+NO_DBS_ACTION = dbs_action(0.0, 130.0)
+"""The DBS envs' action for no stimulation (amplitude 0)."""
+DBS_BEST_CONSTANT_ACTION = dbs_action(0.25, 160.0)
+"""``DBS-v1``'s best constant stimulation of a 5 × 14 grid (amplitudes 0.1–1, 0.5–200 Hz; 4 episodes each,
+``tests/test_dbs.py``): amplitude 0.25 at 160 Hz."""
+
+
+def _lfp_beta(obs: np.ndarray) -> np.ndarray:
+    """The electrode's beta RMS (spikes/s) from a batch of DBS observations."""
+    from .tasks.dbs import OBSERVATIONS
+
+    k = next(i for i, o in enumerate(OBSERVATIONS) if o.name == "lfp_beta_rms")
+    return np.asarray(obs, dtype=np.float64)[:, k] * OBSERVATIONS[k].scale
+
+
+def _beta_ref() -> float:
+    from .tasks.dbs import DBSParams
+
+    return DBSParams.default().beta_ref_rms
+
+
+def single_threshold_policy(threshold: float = 0.4, amplitude: float = 0.5, frequency_hz: float = 130.0,
+                            ramp_s: float = 0.25, control_dt: float = 0.02) -> Policy:  # fmt: skip
+    """Single-threshold adaptive DBS after Little et al. 2013 (Ann Neurol 74:449): stimulate at ``amplitude`` while
+    the electrode's beta RMS exceeds ``threshold`` × the task's unstimulated ``beta_ref_rms``, off below it; the
+    amplitude ramps on and off over ``ramp_s`` (Little et al. ramped over 250 ms to avoid paraesthesias)."""
+    thr = threshold * _beta_ref()
+    rate = amplitude * control_dt / ramp_s
+    state: dict[str, np.ndarray] = {}
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        beta = _lfp_beta(obs)
+        a = state.setdefault("amp", np.zeros(beta.shape[0]))
+        target = np.where(beta > thr, amplitude, 0.0)
+        a += np.clip(target - a, -rate, rate)
+        return np.stack([dbs_action(float(v), frequency_hz) for v in a])
+
+    return policy
+
+
+def dual_threshold_policy(lower: float = 0.2, upper: float = 0.4, step: float = 0.05, max_amplitude: float = 0.75,
+                          frequency_hz: float = 130.0) -> Policy:  # fmt: skip
+    """Dual-threshold adaptive DBS after Velisar et al. 2019 (Brain Stimul 12:868): the amplitude rises by ``step``
+    per control step while the electrode's beta RMS is above ``upper`` × ``beta_ref_rms``, falls by ``step`` while it
+    is below ``lower`` × ``beta_ref_rms``, and holds between, within [0, ``max_amplitude``]."""
+    ref = _beta_ref()
+    state: dict[str, np.ndarray] = {}
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        beta = _lfp_beta(obs)
+        a = state.setdefault("amp", np.zeros(beta.shape[0]))
+        a += np.where(beta > upper * ref, step, np.where(beta < lower * ref, -step, 0.0))
+        np.clip(a, 0.0, max_amplitude, out=a)
+        return np.stack([dbs_action(float(v), frequency_hz) for v in a])
+
+    return policy
+
+
+def pid_policy(target: float = 0.2, kp: float = 0.5, ki: float = 2.0, kd: float = 0.0, max_amplitude: float = 0.75,
+               frequency_hz: float = 130.0, control_dt: float = 0.02) -> Policy:  # fmt: skip
+    """A PID controller of the amplitude on the electrode's beta RMS: error e = beta / ``beta_ref_rms`` − ``target``,
+    amplitude = clip(kp e + ki ∫e dt + kd de/dt, 0, ``max_amplitude``) at ``frequency_hz``; the integral is held
+    within [0, max_amplitude / ki] (anti-windup)."""
+    ref = _beta_ref()
+    state: dict[str, np.ndarray] = {}
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        e = _lfp_beta(obs) / ref - target
+        integ = state.setdefault("i", np.zeros(e.shape[0]))
+        prev = state.setdefault("e", e.copy())
+        integ += e * control_dt
+        np.clip(integ, 0.0, max_amplitude / ki if ki > 0 else 0.0, out=integ)
+        a = np.clip(kp * e + ki * integ + kd * (e - prev) / control_dt, 0.0, max_amplitude)
+        prev[:] = e
+        return np.stack([dbs_action(float(v), frequency_hz) for v in a])
+
+    return policy
 
 
 def constant_policy(action: np.ndarray | None = None) -> Policy:
@@ -88,6 +180,10 @@ def baselines(env_id: str, seed: int = 0, action_dim: int | None = None) -> dict
         return {
             "no_dbs_baseline": constant_policy(NO_DBS_ACTION),
             "dbs_130hz_baseline": constant_policy(DBS_130HZ_ACTION),
+            "best_constant_baseline": constant_policy(DBS_BEST_CONSTANT_ACTION),
+            "single_threshold_baseline": single_threshold_policy(),
+            "dual_threshold_baseline": dual_threshold_policy(),
+            "pid_baseline": pid_policy(),
             "random_baseline": random_policy(seed, 2),
         }
     return {"constant_baseline": constant_policy(), "random_baseline": random_policy(seed)}
@@ -157,7 +253,78 @@ def evaluate_policy(
             row["effort"] = float(effort[i] / steps)
         row.update({k: float(v[i]) for k, v in last.items()})
         per_episode.append(row)
-    keys = [k for k in per_episode[0] if k not in ("seed", "termination")]
-    mean = {k: float(np.nanmean([r[k] for r in per_episode])) for k in keys}
-    sd = {k: float(np.nanstd([r[k] for r in per_episode])) for k in keys}
+    mean, sd = _stats(per_episode)
     return {"env_id": env_id, "episodes": per_episode, "mean": mean, "sd": sd}
+
+
+def _stats(episodes: list[dict[str, Any]]) -> tuple[dict[str, float], dict[str, float]]:
+    """Mean and sd over episodes of every numeric entry, ignoring NaN (an entry NaN in every episode, such as the
+    pulse frequency of no stimulation, stays NaN)."""
+    keys = [k for k in episodes[0] if k not in ("seed", "termination")]
+    mean, sd = {}, {}
+    for k in keys:
+        v = np.array([e[k] for e in episodes], dtype=np.float64)
+        v = v[np.isfinite(v)]
+        mean[k] = float(v.mean()) if v.size else float("nan")
+        sd[k] = float(v.std()) if v.size else float("nan")
+    return mean, sd
+
+
+def evaluate_constants(
+    actions: np.ndarray,
+    env_id: str,
+    episodes: int = 4,
+    seed: int = 10_000,
+    env_kwargs: dict[str, Any] | None = None,
+) -> list[dict[str, Any]]:
+    """Evaluate K constant normalised actions (K, A) at once, each over ``episodes`` episodes (the same seeds
+    ``seed + i`` for every action, so the comparison is paired), in one native batched env of K · episodes envs.
+
+    Returns one ``{"action", "mean", "sd", "episodes"}`` per action, as :func:`evaluate_policy` reports them."""
+    acts = np.asarray(actions, dtype=np.float32)
+    if acts.ndim != 2 or acts.shape[0] < 1:
+        raise ValueError(f"actions: expected an array (K, A) of K >= 1 normalised actions, got shape {acts.shape}")
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes: expected a positive integer, got {episodes!r}")
+    rows = np.repeat(acts, episodes, axis=0)  # action k's episodes are rows k·episodes … (k + 1)·episodes − 1
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        return rows
+
+    out = []
+    result = _evaluate_rows(policy, env_id, rows.shape[0], seed, episodes, env_kwargs)
+    for k in range(acts.shape[0]):
+        eps = result[k * episodes : (k + 1) * episodes]
+        mean, sd = _stats(eps)
+        out.append({"action": acts[k].tolist(), "episodes": eps, "mean": mean, "sd": sd})
+    return out
+
+
+def _evaluate_rows(policy: Policy, env_id: str, n: int, seed: int, period: int,
+                   env_kwargs: dict[str, Any] | None) -> list[dict[str, Any]]:  # fmt: skip
+    """Per-episode results of ``n`` envs whose row i is seeded ``seed + (i mod period)``."""
+    import nms_gym  # noqa: F401  (registers the ids)
+
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", autoreset_mode="NextStep",
+                        **(env_kwargs or {}))  # fmt: skip
+    try:
+        obs, _ = venv.reset(seed=[seed + (i % period) for i in range(n)])
+        ret = np.zeros(n)
+        alive = np.ones(n, dtype=bool)
+        last: dict[str, np.ndarray] = {}
+        for _ in range(venv.max_episode_steps):
+            obs, reward, term, trunc, info = venv.step(np.asarray(policy(obs), dtype=np.float32))
+            ret += np.where(alive, reward, 0.0)
+            ended = alive & (term | trunc)
+            if np.any(ended & term):
+                raise RuntimeError(f"evaluation: an episode ended early ({info['termination'][ended & term]})")
+            for key in (c for c in info if c.startswith("clinical_")):
+                if ended.any():
+                    last.setdefault(key, np.full(n, np.nan))[ended] = info[key][ended]
+            alive &= ~ended
+            if not alive.any():
+                break
+    finally:
+        venv.close()
+    return [{"seed": seed + (i % period), "return": float(ret[i]), **{k: float(v[i]) for k, v in last.items()}}
+            for i in range(n)]  # fmt: skip

@@ -3,7 +3,8 @@
 
 The thresholds are set against measured values (docs/bg/metrics.json) with room for numerical change but not for a
 change of behaviour: e.g. the healthy beta power (0.34 (spikes/s)²) must stay below 1.0, which the circuit at
-dopamine 0.6 (0.88) is close to and at 0.4 (3.2) misses.
+dopamine 0.2 (4.4) misses. The physiology targets (rate directions, selection, movement, bursts, the stimulation's
+frequency response) are those of the DBS issue, after the sources named in ``nms_gym/bg/bg.toml``.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from nms_gym.bg import (
 )
 from nms_gym.bg.analysis import (
     band_power,
+    beta_bursts,
     beta_power,
     hopf_dopamine,
     oscillation_amplitude,
@@ -44,7 +46,7 @@ from nms_gym.bg.params import DEFAULT_TOML
 
 DT = 0.0005  # s, the stepper's default step
 T_END = 10.0  # s, noisy runs for spectra (1-s Welch segments after 1 s)
-LEVELS = (1.0, 0.8, 0.6, 0.4, 0.2, 0.0)
+LEVELS = (1.0, 0.8, 0.6, 0.4, 0.2, 0.1, 0.0)
 
 
 def kick(c0: float = 20.0):
@@ -78,7 +80,7 @@ def test_every_toml_value_has_a_unit_comment_and_a_source_tag() -> None:
         if re.match(r"^\s*[A-Za-z_]\w*\s*=", line):
             assert "#" in line, f"no comment on: {line}"
             comment = line.split("#", 1)[1]
-            assert re.search(r"\[(HTB|GPR|Moran|unverified|derived|tuned|ours|seed)\]", comment), line
+            assert re.search(r"\[(HTB|Pav|GPR|Moran|rates|unverified|derived|tuned|ours|seed)\]", comment), line
 
 
 def test_unknown_toml_key_is_named(tmp_path) -> None:
@@ -207,11 +209,25 @@ def test_healthy_equilibrium_has_the_target_rates_and_is_kept_exactly() -> None:
     _, r = simulate_bg(p.replace(noise_sd=0.0), 0.5, DT)
     for name in ("STN", "GPe", "GPi"):
         assert np.max(np.abs(r[name] - eq[name])) < 1e-9
-    # the classical rate changes of depletion at the equilibrium: STN, GPi, D2 up; D1, thalamus down
+    # the classical rate changes of depletion at the equilibrium: STN, GPi, D2 up; GPe, D1, thalamus down
     dep = equilibrium(p.replace(dopamine=0.0))
-    assert dep["STN"][0] > eq["STN"][0] and dep["GPi"][0] > eq["GPi"][0] + 10.0
-    assert dep["D2"][0] > 2.0 * eq["D2"][0] and dep["D1"][0] < 0.5 * eq["D1"][0]
+    assert dep["STN"][0] > eq["STN"][0] and dep["GPi"][0] > eq["GPi"][0] + 10.0 and dep["GPe"][0] < eq["GPe"][0]
+    assert dep["D2"][0] > 2.0 * eq["D2"][0] and dep["D1"][0] < eq["D1"][0]
     assert dep["Thal"][0] < eq["Thal"][0]
+
+
+def test_depletion_moves_the_mean_rates_in_the_published_directions(sweep) -> None:
+    """MPTP primates: STN up, GPe down, GPi up (bg.toml [rates]); measured over the noisy, oscillating runs (1-10 s):
+    STN +33 %, GPe -18 %, GPi +36 % at dopamine 0."""
+
+    def mean(d: float, name: str) -> float:
+        t, r = sweep[d]
+        return float(r[name][t >= 1.0].mean())
+
+    change = {x: 100.0 * (mean(0.0, x) / mean(1.0, x) - 1.0) for x in ("STN", "GPe", "GPi")}
+    assert 30.0 <= change["STN"] <= 50.0, change
+    assert change["GPe"] <= -10.0, change
+    assert 20.0 <= change["GPi"] <= 40.0, change
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -227,25 +243,30 @@ def test_healthy_has_no_sustained_oscillation_and_little_beta(sweep) -> None:
 
 def test_depleted_oscillates_in_the_beta_band_with_ten_times_the_power(sweep) -> None:
     t, r = simulate_bg(BGParams(dopamine=0.0, noise_sd=0.0), 4.0, DT, cortex=kick())
-    assert oscillation_amplitude(t, r["STN"]) > 50.0  # sustained limit cycle, measured 112 spikes/s peak-to-peak
+    assert oscillation_amplitude(t, r["STN"]) > 30.0  # sustained limit cycle, measured 57 spikes/s peak-to-peak
     f, s = stn_spectrum(*sweep[0.0])
-    assert 13.0 <= peak_frequency(f, s) <= 30.0  # measured 15 Hz
+    assert 13.0 <= peak_frequency(f, s) <= 30.0  # measured 16 Hz
     assert band_power(f, s) >= 10.0 * beta_power(*sweep[1.0])
 
 
 def test_beta_power_rises_monotonically_as_dopamine_falls(sweep) -> None:
-    powers = [beta_power(*sweep[d]) for d in LEVELS]
-    assert all(b > a for a, b in itertools.pairwise(powers)), powers
+    """Flat (noise-driven, within 25 %) from dopamine 1 to 0.6, then rising at every level below (measured 0.34, 0.31,
+    0.35, 0.73, 4.4, 78, 404 (spikes/s)² at 1 … 0)."""
+    powers = {d: beta_power(*sweep[d]) for d in LEVELS}
+    flat = [powers[d] for d in (1.0, 0.8, 0.6)]
+    assert max(flat) < 1.25 * min(flat), powers
+    falling = [powers[d] for d in (0.6, 0.4, 0.2, 0.1, 0.0)]
+    assert all(b > a for a, b in itertools.pairwise(falling)), powers
 
 
 def test_oscillation_threshold_linear_and_simulated_agree() -> None:
     healthy, depleted = linear_stability(BGParams()), linear_stability(BGParams(dopamine=0.0))
-    assert healthy.margin < 0.7 and depleted.margin > 1.2
+    assert healthy.margin < 0.7 and depleted.margin > 1.1  # measured 0.52 and 1.12
     assert 13.0 <= depleted.frequency_hz <= 30.0
     d_lin = hopf_dopamine()
     d_sim = oscillation_onset_dopamine(t_end=5.0, tol=0.01)
-    assert 0.2 < d_lin < 0.5  # measured 0.325
-    assert abs(d_sim - d_lin) < 0.05  # measured 0.336
+    assert 0.05 < d_lin < 0.2  # measured 0.106
+    assert abs(d_sim - d_lin) < 0.03  # measured 0.117
 
 
 def test_results_do_not_depend_on_the_step() -> None:
@@ -258,34 +279,109 @@ def test_results_do_not_depend_on_the_step() -> None:
 
 # ---------------------------------------------------------------------------------------------------------------------
 # deep-brain stimulation
-def test_130hz_stn_dbs_suppresses_depleted_beta_and_keeps_pallidal_rates(sweep) -> None:
-    t0, r0 = sweep[0.0]
-    off = beta_power(t0, r0)
-    t, r = simulate_bg(BGParams(dopamine=0.0), T_END, DT, dbs=DBS(0.5, 130.0, 60e-6), seed=0)
-    on = beta_power(t, r)
-    assert on <= 0.5 * off  # measured 99 % suppression
+OPERATING = 0.1  # dopamine of nms_gym/DBS-v1 (nms_gym/tasks/dbs.toml)
+
+
+@pytest.fixture(scope="module")
+def dbs_sweep() -> dict:
+    """STN beta power at the DBS operating point over a grid of constant stimulations: 3 seeds x 20 s at 1 ms (the
+    envs' step), paired with the unstimulated runs of the same seeds."""
+    p = BGParams(dopamine=OPERATING)
+    seeds = (0, 1, 2)
+
+    def power(dbs: DBS | None) -> float:
+        return float(np.mean([beta_power(*simulate_bg(p, 20.0, 0.001, dbs=dbs, seed=s)) for s in seeds]))
+
+    off = power(None)
+    grid = {(a, f): power(DBS(a, f)) for a in (0.3, 0.6, 1.0) for f in (0.5, 1.0, 5.0, 20.0, 50.0, 130.0, 185.0)}
+    return {"off": off, "grid": grid}
+
+
+def _suppression(sw: dict, a: float, f: float) -> float:
+    return 100.0 * (1.0 - sw["grid"][(a, f)] / sw["off"])
+
+
+@pytest.mark.parametrize("amplitude", [0.3, 0.6, 1.0])
+def test_stimulation_works_through_its_pulses_and_frequency(dbs_sweep, amplitude: float) -> None:
+    """The issue's frequency response: <= 1 Hz suppresses <= 5 % at any amplitude (no free lesion: measured 0 %),
+    <= 50 Hz <= 30 % (measured 1-4 % at 50 Hz), 20 Hz no better than off (0 %), 130-185 Hz >= 90 % (96-100 %)."""
+    for f in (0.5, 1.0):
+        assert _suppression(dbs_sweep, amplitude, f) <= 5.0
+    for f in (5.0, 20.0, 50.0):
+        assert _suppression(dbs_sweep, amplitude, f) <= 30.0
+    assert _suppression(dbs_sweep, amplitude, 20.0) <= 2.0  # no better than off
+    for f in (130.0, 185.0):
+        assert _suppression(dbs_sweep, amplitude, f) >= 90.0
+
+
+def test_130hz_stn_dbs_keeps_pallidal_rates_and_a_pulse_free_train_does_nothing() -> None:
+    p = BGParams(dopamine=OPERATING)
+    t0, r0 = simulate_bg(p, 10.0, 0.001, seed=0)
+    t, r = simulate_bg(p, 10.0, 0.001, dbs=DBS(0.5, 130.0), seed=0)
     w = t >= 1.0
-    assert abs(r["GPi"][w].mean() / r0["GPi"][w].mean() - 1.0) < 0.15  # Moran et al. 2011: pallidal means kept
+    assert abs(r["GPi"][w].mean() / r0["GPi"][w].mean() - 1.0) < 0.1  # Moran et al. 2011: pallidal means kept
+    # amplitude alone is no lesion: a 0.01-Hz train (one pulse, at its onset) leaves the beta power as it was
+    t1, r1 = simulate_bg(p, 10.0, 0.001, dbs=DBS(1.0, 0.01, 60e-6), seed=0)
+    assert abs(beta_power(t1, r1) / beta_power(t0, r0) - 1.0) < 0.01
 
 
-def test_low_frequency_stimulation_does_not_suppress_beta(sweep) -> None:
-    off = beta_power(*sweep[0.0])
-    t, r = simulate_bg(BGParams(dopamine=0.0), T_END, DT, dbs=DBS(1.0, 20.0, 60e-6), seed=0)
-    f, s = stn_spectrum(t, r)
-    assert band_power(f, s) > 0.8 * off  # 20-Hz pulses entrain the loop (measured +42 %)
-    assert peak_frequency(f, s) == pytest.approx(20.0, abs=1.0)
+def test_wider_pulses_carry_more_charge_and_block_at_lower_frequency() -> None:
+    p = BGParams(dopamine=OPERATING)
+    off = beta_power(*simulate_bg(p, 10.0, 0.001, seed=0))
+    narrow = beta_power(*simulate_bg(p, 10.0, 0.001, dbs=DBS(0.6, 80.0, 60e-6), seed=0))
+    wide = beta_power(*simulate_bg(p, 10.0, 0.001, dbs=DBS(0.6, 80.0, 120e-6), seed=0))
+    assert wide < 0.7 * narrow and narrow < off  # measured 10.5, 19.0, 78 (spikes/s)^2
+
+
+def test_a_movement_input_desynchronises_beta() -> None:
+    """Movement lowers STN beta (Kuhn et al. 2004): by >= 30 % at the DBS operating point (measured 70-77 %)."""
+    p = BGParams(dopamine=OPERATING)
+    for seed in (0, 1):
+        rest = beta_power(*simulate_bg(p, 20.0, 0.001, seed=seed))
+        moving = beta_power(*simulate_bg(p, 20.0, 0.001, seed=seed, movement=1.0))
+        assert moving <= 0.7 * rest
+
+
+def test_beta_is_bursty_at_the_operating_point_and_ten_times_healthy() -> None:
+    """Over 6 seeds x 20 s (a 20-s run alone varies: CV 0.35-0.51, median bursts 0.23-0.43 s): mean envelope CV >= 0.4
+    and mean median burst 0.1-0.4 s (measured 0.435 and 0.35 s), beta power >= 10x healthy (measured 70-160x);
+    deep in the beta regime the rhythm is sustained instead (CV < 0.3)."""
+    cv, med = [], []
+    for seed in range(6):
+        t, r = simulate_bg(BGParams(dopamine=OPERATING), 20.0, 0.001, seed=seed)
+        b = beta_bursts(t, r["STN"])
+        cv.append(b["envelope_cv"])
+        med.append(b["median_burst_s"])
+        if seed < 2:
+            assert beta_power(t, r) >= 10.0 * beta_power(*simulate_bg(BGParams(), 20.0, 0.001, seed=seed))
+    assert np.mean(cv) >= 0.4, cv
+    assert 0.1 <= np.mean(med) <= 0.4, med
+    t, r = simulate_bg(BGParams(dopamine=0.0), 20.0, 0.001, seed=0)
+    assert beta_bursts(t, r["STN"])["envelope_cv"] < 0.3
 
 
 # ---------------------------------------------------------------------------------------------------------------------
 # selection
 def test_the_more_salient_channel_is_disinhibited_when_healthy_and_less_so_when_depleted() -> None:
     res = {}
-    for d in (1.0, 0.6):
+    for d in (1.0, 0.3):
         t, r = simulate_bg(BGParams(dopamine=d), 3.0, DT, cortex=[25.0, 20.0], seed=0)
         res[d] = selection_metrics(t, r)
-    assert res[1.0]["gpi_selected"] < res[1.0]["gpi_other"] - 10.0  # measured 64 vs 83 spikes/s
+    assert res[1.0]["gpi_selected"] < res[1.0]["gpi_other"] - 10.0  # measured 64 vs 85 spikes/s
     assert res[1.0]["fraction_selected"] > 0.99
-    assert res[0.6]["contrast"] < 0.5 * res[1.0]["contrast"]  # measured 6.4 vs 18.9 spikes/s
+    assert res[0.3]["contrast"] < 0.75 * res[1.0]["contrast"]  # measured 14.6 vs 21.8 spikes/s
+
+
+@pytest.mark.parametrize("salience", [22.0, 25.0, 30.0])
+def test_depleted_selection_weakens_but_never_inverts(salience: float) -> None:
+    """At dopamine 0 the salient channel is still (less) disinhibited: contrast >= 0 (GPR 2001: a failure to select,
+    not a choice of the wrong channel); measured 3.0 / 9.5 / 24.9 against 7.1 / 22.0 / 64.8 spikes/s healthy."""
+    out = {}
+    for d in (1.0, 0.0):
+        t, r = simulate_bg(BGParams(dopamine=d), 4.0, 0.001, cortex=[salience, 20.0], seed=0)
+        out[d] = selection_metrics(t, r)["contrast"]
+    assert out[0.0] >= 0.0, out
+    assert out[0.0] < 0.6 * out[1.0], out
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -344,27 +440,42 @@ def test_determinism_by_seed() -> None:
 # ---------------------------------------------------------------------------------------------------------------------
 # the GPi -> MLR map
 def test_mlr_map_neutral_at_healthy_gpi_and_clipped_and_shaped() -> None:
-    np.testing.assert_array_equal(mlr_command_from_gpi(70.0), [0.0, 10.0, 1.0, 0.0])
-    out = mlr_command_from_gpi(np.full((5, 3), 120.0))
+    np.testing.assert_array_equal(mlr_command_from_gpi(74.0), [0.0, 10.0, 1.0, 0.0])  # gpi_ref
+    out = mlr_command_from_gpi(np.full((5, 3), 182.0))  # one gpi_scale above
     assert out.shape == (5, 3, 4)
     np.testing.assert_allclose(out[0, 0], [0.0, 9.5, 0.6, 0.0])
+    # the pattern term: a beta amplitude A adds pattern_gain * A spikes/s of effective inhibition
+    p = MLRMapParams()
+    np.testing.assert_allclose(mlr_command_from_gpi(74.0 - p.pattern_gain * 2.0, gpi_beta_power=2.0), [0, 10, 1, 0])
+    with pytest.raises(ValueError, match="gpi_beta_power"):
+        mlr_command_from_gpi(74.0, gpi_beta_power=-1.0)
     np.testing.assert_array_equal(mlr_command_from_gpi(1000.0), [0.0, 6.0, 0.0, 0.0])  # clipped to the ranges
     with pytest.raises(ValueError, match="gpi_rates"):
         mlr_command_from_gpi([70.0, math.nan])
 
 
 def test_mlr_command_from_the_circuit_is_neutral_when_healthy_and_hypokinetic_and_variable_when_depleted() -> None:
+    """Through the pattern-sensitive readout: the depleted command moves mostly by the GPi's beta pattern, which
+    130-Hz DBS removes while it keeps the pallidal mean (measured alpha_MLR 1.00 healthy, 0.70 at dopamine 0.1, 0.92
+    with DBS)."""
     cmds = {}
-    for d in (1.0, 0.0):
-        circ = BGCircuit(BGParams(dopamine=d), seed=0)
-        for _ in range(50):  # 1 s to settle
+    for key, d, dbs in (("healthy", 1.0, None), ("depleted", OPERATING, None), ("dbs", OPERATING, DBS(0.5, 130.0))):
+        circ = BGCircuit(BGParams(dopamine=d), dt=0.001, seed=0, band=(13.0, 30.0))
+        circ.set_dbs(dbs)
+        for _ in range(100):  # 2 s to settle
             circ.step()
-        cmds[d] = mlr_command_from_gpi(np.array([circ.step()[0, 0] for _ in range(250)]))
-    h, dep = cmds[1.0], cmds[0.0]
+        rows = []
+        for _ in range(500):
+            gpi = circ.step()[0, 0]
+            rows.append(mlr_command_from_gpi(gpi, gpi_beta_power=circ.gpi_beta_power[0, 0]))
+        cmds[key] = np.array(rows)
+    h, dep, dbs = cmds["healthy"], cmds["depleted"], cmds["dbs"]
     np.testing.assert_allclose(h.mean(axis=0), [0.0, 10.0, 1.0, 0.0], atol=0.02)
-    assert dep[:, 2].mean() < 0.8  # smaller movement: measured alpha_MLR 0.62
-    assert dep[:, 1].mean() < 9.8  # slightly slower rhythm: measured sigma_s 9.52
-    assert dep[:, 2].std() > 5.0 * h[:, 2].std()  # beta-band GPi fluctuation passes into the command
+    assert dep[:, 2].mean() < 0.8  # smaller movement
+    assert dep[:, 1].mean() < 9.9  # slightly slower rhythm
+    assert dep[:, 2].std() > 5.0 * h[:, 2].std()  # the waxing and waning beta passes into the command
+    restored = (dbs[:, 2].mean() - dep[:, 2].mean()) / (1.0 - dep[:, 2].mean())
+    assert restored >= 0.5  # 130 Hz restores at least half of the alpha_MLR deficit
 
 
 def test_resetting_some_environments_leaves_the_others_running() -> None:

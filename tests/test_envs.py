@@ -206,7 +206,7 @@ def test_bad_actions_and_arguments():
     with pytest.raises(ValueError, match="network: 'walk' is a free body"):  # no fall check in the hip swing
         HipSwingV1Env(task={"network": "walk"})
     with pytest.raises(ValueError, match="network: 'walk' is a free body"):
-        gym.make("nms_gym/DBS-v0", task={"network": "walk"})
+        gym.make("nms_gym/DBS-v1", task={"network": "walk"})
     with pytest.raises(gym.error.ResetNeeded, match="reset"):  # the raw env, as the vector env
         HipSwingV1Env().step(np.zeros(4, dtype=np.float32))
 

@@ -1,5 +1,5 @@
 """The basal ganglia as the upper controller (issue 16): dopamine alone gives hypokinetic, variable movement;
-``nms_gym/DBS-v0``: 130 Hz stimulation suppresses beta, 20 Hz does not; per-env noise streams; bad arguments."""
+``nms_gym/DBS-v1``: 130 Hz stimulation suppresses beta, 20 Hz does not; per-env noise streams; bad arguments."""
 
 from __future__ import annotations
 
@@ -44,8 +44,8 @@ def healthy_and_depleted():
 def test_dopamine_loss_alone_gives_a_smaller_more_variable_swing_and_beta(healthy_and_depleted):
     h, d = healthy_and_depleted[1.0], healthy_and_depleted[0.1]
     assert h["ptp"] == pytest.approx(1.02, abs=0.01)  # the healthy BG gives the paper's command: v1's swing
-    assert d["ptp"] < 0.8 * h["ptp"]  # hypokinesia: measured 0.70 vs 1.02 rad
-    assert h["beta"] < 2.0 and d["beta"] > 15.0  # STN beta RMS: measured 0.56 vs 29.7 spikes/s
+    assert d["ptp"] < 0.8 * h["ptp"]  # hypokinesia: measured 0.74 vs 1.02 rad
+    assert h["beta"] < 1.0 and d["beta"] > 3.0  # the electrode's beta RMS: measured 0.56 vs 5.6 spikes/s
     assert d["alpha_sd"] > 5 * h["alpha_sd"]  # the beta fluctuation passes into the command: variability
 
 
@@ -66,10 +66,13 @@ def dbs_runs():
 
 def test_130_hz_dbs_suppresses_beta_and_20_hz_does_not(dbs_runs):
     off, hf, lf = dbs_runs["off"]["beta"], dbs_runs["130"]["beta"], dbs_runs["20"]["beta"]
-    assert off == pytest.approx(29.7, rel=0.1)  # the task's beta_ref_rms (measured 29.7 spikes/s)
-    assert hf < 0.15 * off  # measured 2.5: 92 % suppression
-    assert lf > 0.5 * off  # measured 21.8
-    assert dbs_runs["130"]["ptp"] > dbs_runs["off"]["ptp"]  # movement partly restored (0.75 vs 0.70 rad)
+    # the task's beta_ref_rms, 5.6 spikes/s; bursty beta: a 10-s window of one row has sd 0.7-1.0 spikes/s, so the
+    # mean of 4 rows has sd ~0.5 (measured 7.0 here; 5.4-6.1 over 16 rows and 60 s)
+    assert off == pytest.approx(5.6, abs=1.6)
+    assert hf < 0.3 * off  # 130 Hz at amplitude 0.5: RMS 1.1, power suppressed by 95 %
+    assert lf > 0.95 * off  # 20 Hz: no better than off (the same run, measured)
+    restored = (dbs_runs["130"]["ptp"] - dbs_runs["off"]["ptp"]) / (1.02 - dbs_runs["off"]["ptp"])
+    assert restored >= 0.5  # movement: measured 0.91 vs 0.74 rad (healthy 1.02), 59 % of the deficit
 
 
 def test_dbs_reward_terms_and_energy(dbs_runs):
@@ -86,7 +89,7 @@ def test_dbs_reward_terms_and_energy(dbs_runs):
 
 
 def test_dbs_env_episode_end_carries_the_metrics():
-    env = gym.make("nms_gym/DBS-v0", max_episode_steps=150)
+    env = gym.make("nms_gym/DBS-v1", max_episode_steps=150)
     env.reset(seed=3)
     for _ in range(150):
         *_, trunc, info = env.step(np.array([0.0, 0.3], dtype=np.float32))  # 130 Hz at amplitude 0.5
@@ -128,7 +131,7 @@ def test_bad_upper_controller_arguments_are_named(kwargs, match):
 
 def test_dbs_needs_the_basal_ganglia():
     with pytest.raises(ValueError, match="upper_controller: task 'dbs' needs 'bg', got 'agent'"):
-        gym.make("nms_gym/DBS-v0", upper_controller="agent")
-    env = gym.make("nms_gym/DBS-v0", dopamine=0.4)
+        gym.make("nms_gym/DBS-v1", upper_controller="agent")
+    env = gym.make("nms_gym/DBS-v1", dopamine=0.4)
     env.reset(seed=0)
     assert env.unwrapped.engine.upper.dopamine == 0.4

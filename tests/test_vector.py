@@ -48,7 +48,7 @@ CASES = {
     "v1": ("nms_gym/HipSwing-v1", {}),
     "PD-severe-v1": ("nms_gym/HipSwing-PD-severe-v1", {}),
     "v1-basal-ganglia": ("nms_gym/HipSwing-v1", {"upper_controller": "bg", "dopamine": 0.2}),  # per-env BG noise
-    "DBS-v0": ("nms_gym/DBS-v0", {}),  # stimulation re-timed per env at its reset
+    "DBS-v1": ("nms_gym/DBS-v1", {}),  # stimulation re-timed per env at its reset
     "Walk-v0-pushed": ("nms_gym/Walk-v0", {"push_force_n": 200.0, "push_interval_s": 0.3}),  # split control steps
     "Walk-v0-per-leg-aid": ("nms_gym/Walk-v0", {"command_mode": "per_leg", "aid": 0.2}),  # falls: terminations
 }

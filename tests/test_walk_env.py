@@ -272,7 +272,7 @@ def test_a_long_episode_is_not_allocated_up_front():
 
 
 @pytest.mark.parametrize(("env_id", "hip_obs"), [("nms_gym/HipSwing-v1", 0), ("nms_gym/Walk-v0", 5),
-                                                ("nms_gym/DBS-v0", 0)])
+                                                ("nms_gym/DBS-v1", 0)])
 def test_a_failed_state_ends_with_a_finite_in_bounds_observation(env_id, hip_obs):
     """An injected non-finite state (never seen in fuzzing): numerical failure, the row's last valid observation,
     a finite reward, and the episode's metrics up to the failure."""

@@ -12,10 +12,14 @@ LLVM vectorises it (``vlogistic`` is branch-free, see :mod:`nms_gym._vmath`).
 * ``xi``     (n_sub, n_ch, n_envs) float64 — standard normal draws for the fluctuation (unused when its sd is 0);
 * ``cortex`` (n_cx, n_ch, n_envs) float64 — mean cortical rate (spikes/s); ``n_cx`` is 1 (held over the call)
   or ``n_sub`` (one row per step);
-* ``dbs``    (5, n_envs) float64 — ``[fraction, frequency_hz, phase_s, on_s, off_s]`` per environment: pulse k
-  starts at ``phase_s + k / frequency_hz`` (a clock on the absolute step times ``n * dt``) and counts while
-  ``on_s <= t < off_s``; each pulse makes the activated ``fraction`` of the STN output fire one volley;
-* ``syn``    (n_envs,) float64 — available fraction of the activated axons' synaptic resource (1 at rest);
+* ``move``   (n_ch, n_envs) float64 — the movement input of each channel (0 at rest, 1 moving), onto D2;
+* ``dbs``    (7, n_envs) float64 — ``[amplitude, frequency_hz, origin_step, phase_s, on_s, off_s, charge]`` per
+  environment: the first pulse at ``phase_s`` on the environment's clock, each next one ``1 / frequency_hz`` after
+  the last (a changed frequency takes effect from the last pulse, as a stimulator's), counted while
+  ``on_s <= t < off_s`` and the amplitude is > 0; ``charge`` is the charge per pulse relative to a 60-µs pulse;
+* ``stim``   (N_STIM, n_envs) float64 — the stimulation state: the locked axons' synaptic resource x (1 at rest),
+  the block drive z (0 at rest), the electrode's sample-and-hold (held value, blanking steps left) and the last
+  pulse's time;
 * ``gpi_mean``, ``soma`` (n_ch, n_envs) float64 — outputs: GPi averaged over the call, STN somatic rate at its end.
 
 Each step (exponential Euler with the delayed inputs averaged over the step):
@@ -23,10 +27,14 @@ Each step (exponential Euler with the delayed inputs averaged over the step):
     u ← I + (u − I) e^(−dt/τ),     I = Σ_j w_j · ½ (r_j(t_n − T_j) + r_j(t_n + dt − T_j)) + drives
 
 which is exact for the linear leak, second-order for the delayed terms (their mean over the step), and needs every
-delay to be a whole number (≥ 1) of steps. The rates are ``r = M / (1 + ((M − B)/B) e^(−4u/M))``. Under
-stimulation the STN's efferent rate (what the ring buffer stores and GPe/GPi read) is
-``(1 − fraction) r_soma + fraction · Σ_k x_k δ(t − t_k)``: the volleys, each carrying the available resource x_k
-(which then loses the fraction U and recovers with τ_rec), are deposited in the step that contains the pulse.
+delay to be a whole number (≥ 1) of steps. The rates are ``r = M / (1 + ((M − B)/B) e^(−4u/M))``.
+
+Stimulation works through its pulses. Each pulse adds its charge to the block drive z, which decays with
+τ_block; the stimulus-locked fraction of the STN output is ``amplitude · b``, ``b = h / (1 + h)``,
+``h = (z / z_half)^n``. The STN's efferent rate (what the ring buffer stores and GPe/GPi read) is
+``(1 − amplitude·b) r_soma + amplitude·b · Σ_k x_k δ(t − t_k)``: the volleys, each carrying the available resource
+x_k (which then loses the fraction U and recovers with τ_rec), are deposited in the step that contains the pulse.
+Below the block frequency (b ≈ 0) pulses leave the output as it is, whatever the amplitude.
 """
 
 from __future__ import annotations
@@ -83,7 +91,19 @@ P_ETA_DECAY = 43  # exp(-dt/tau_noise)
 P_ETA_KICK = 44  # noise_sd * sqrt(1 - decay^2)
 P_SYN_U = 45  # fraction of the efferent synaptic resource used by one pulse-evoked volley
 P_SYN_DECAY = 46  # exp(-dt/tau_rec) of the resource's recovery
-N_P = 47
+P_BLK_DECAY = 47  # exp(-dt/tau_block) of the pulse-accumulated block drive z
+P_BLK_HALF = 48  # z at which half of the activated STN output is blocked
+P_BLK_HILL = 49  # Hill exponent of the block
+P_W_MOVE_D2 = 50  # weight of the movement input onto the D2 population
+N_P = 51
+
+# Rows of the stimulation state ``stim`` (4, n_envs)
+S_SYN = 0  # available fraction of the activated axons' synaptic resource (1 at rest)
+S_BLOCK = 1  # pulse-accumulated block drive z (charge units; 0 at rest)
+S_HELD = 2  # the sensed electrode sample held through a blanking window
+S_BLANK = 3  # blanking steps left
+S_LAST = 4  # time of the last pulse on the environment's clock (s; -inf before the first)
+N_STIM = 5
 
 # Rows of the recorded rates: the six nuclei (the STN row is the efferent rate, what GPe and GPi receive),
 # then the STN somatic rate.
@@ -94,6 +114,7 @@ N_REC = 7
 _NO_BAND = np.zeros((0, 6))
 _NO_BAND_ZI = np.zeros((0, 2, 1))
 _NO_POWER = np.zeros(1)
+_NO_SENSE = np.zeros((1, 1))
 
 
 @nb.njit(cache=True, inline="always")
@@ -109,15 +130,24 @@ def _inc(s: int, n: int) -> int:
 
 
 @nb.njit(cache=True, inline="always")
-def _pulses_in(t0: float, dt: float, freq: float, phase: float, on: float, off: float) -> int:
-    """Number of pulse onsets ``phase + k / freq`` (k integer) in [t0, t0 + dt) ∩ [on, off)."""
-    lo = max(t0, on)
-    hi = min(t0 + dt, off)
-    if hi <= lo:
+def _pulses_in(stim: np.ndarray, e: int, t0: float, dt: float, freq: float, phase: float, on: float,
+               off: float) -> int:  # fmt: skip
+    """Number of pulses in [t0, t0 + dt) ∩ [on, off): the next pulse comes 1 / freq after the last one (a changed
+    frequency takes effect from the last pulse, as a stimulator's; the first pulse at ``phase``; after a pause, at
+    once); the last pulse's time is kept in ``stim[S_LAST, e]``."""
+    if freq <= 0.0:
         return 0
-    k0 = math.ceil((lo - phase) * freq)
-    k1 = math.ceil((hi - phase) * freq)
-    return int(k1 - k0)
+    last = stim[S_LAST, e]
+    nxt = max(phase, t0) if last == -math.inf else max(last + 1.0 / freq, t0)
+    hi = min(t0 + dt, off)
+    count = 0
+    while nxt < hi:
+        if nxt >= on:
+            count += 1
+            last = nxt
+        nxt += 1.0 / freq
+    stim[S_LAST, e] = last
+    return count
 
 
 @nb.njit(cache=True)
@@ -130,8 +160,9 @@ def advance(
     xi: np.ndarray,
     use_noise: bool,
     cortex: np.ndarray,
+    move: np.ndarray,
     dbs: np.ndarray,
-    syn: np.ndarray,
+    stim: np.ndarray,
     use_dbs: bool,
     step0: int,
     n_sub: int,
@@ -144,23 +175,33 @@ def advance(
     band_zi: np.ndarray = _NO_BAND_ZI,
     band_power: np.ndarray = _NO_POWER,
     band_alpha: float = 0.0,
+    sense: np.ndarray = _NO_SENSE,
+    blank_steps: int = 0,
+    gpi_band_zi: np.ndarray = _NO_BAND_ZI,
+    gpi_band_power: np.ndarray = _NO_SENSE,
 ) -> bool:
     """Advance every environment by ``n_sub`` steps from absolute step ``step0``; return False on a non-finite state.
 
-    ``dbs`` (6, n_envs) holds ``[fraction, frequency_hz, origin_step, phase_s, on_s, off_s]``: each environment's
-    pulse clock counts from its own origin (an absolute step index, so the time since it, ``(n − origin) · dt``, is
-    the same floating-point number whenever the environment started), ``syn`` (n_envs,) the available
-    fraction of the activated STN axons' synaptic resource. ``rec`` (n_sub, N_REC, n_ch, n_envs) receives the rates
-    after each step when ``record``; ``gpi_mean`` (n_ch, n_envs) receives the GPi rate averaged over the new steps and
-    ``soma`` (n_ch, n_envs) the STN somatic rate at the end. With a band-pass filter ``band`` (S, 6) second-order
-    sections (S > 0; states ``band_zi`` (S, 2, n_envs)), each step's channel-mean STN somatic rate is filtered and
-    ``band_power`` (n_envs,) tracks the moving average (factor ``band_alpha`` per step) of its square.
+    ``move`` (n_ch, n_envs) is the movement input of each channel (1, held over the call; it drives D2 with weight
+    ``P_W_MOVE_D2``).
+    ``dbs`` (7, n_envs) holds ``[amplitude, frequency_hz, origin_step, phase_s, on_s, off_s, charge]``: each
+    environment's pulse clock counts from its own origin (an absolute step index, so the time since it,
+    ``(n − origin) · dt``, is the same floating-point number whenever the environment started); ``charge`` is the
+    charge per pulse relative to a 60-µs pulse. ``stim`` (N_STIM, n_envs) is the stimulation state (rows ``S_*``).
+    ``rec`` (n_sub, N_REC, n_ch, n_envs) receives the rates after each step when ``record``; ``gpi_mean``
+    (n_ch, n_envs) receives the GPi rate averaged over the new steps and ``soma`` (n_ch, n_envs) the STN somatic rate
+    at the end. With a band-pass filter ``band`` (S, 6) second-order sections (S > 0; states ``band_zi``
+    (S, 2, n_envs)) each step's electrode sample (the channel-mean STN somatic rate, held through ``blank_steps``
+    steps from each pulse: artefact blanking) is filtered into ``sense`` (n_sub, n_envs), and ``band_power``
+    (n_envs,) tracks the moving average (factor ``band_alpha`` per step) of its square; ``gpi_band_power``
+    (n_ch, n_envs) does the same for each channel's GPi rate (filter states ``gpi_band_zi`` (S, 2, n_ch · n_envs)),
+    the beta pattern that the MLR readout sees.
     """
     _, L, n_ch, n_envs = hist.shape
     per_step_cortex = cortex.shape[0] > 1
     sbar_g = np.empty(n_envs)  # channel mean of the step-averaged delayed STN rate seen by GPe
     sbar_i = np.empty(n_envs)  # ... and by GPi
-    frac = np.zeros(n_envs)  # activated fraction of the STN output while the train is on
+    frac = np.zeros(n_envs)  # stimulus-locked fraction of the STN output (amplitude x block)
     volley = np.zeros(n_envs)  # pulse-evoked efferent rate over this step (spikes/s)
     for c in range(n_ch):
         for e in range(n_envs):
@@ -202,19 +243,28 @@ def advance(
         if use_dbs:
             for e in range(n_envs):
                 t0 = (n - dbs[2, e]) * dt  # since the environment's pulse-clock origin
-                # the activated axons' synapses recover towards full strength, then each pulse in the step uses U
-                x = 1.0 - (1.0 - syn[e]) * p[P_SYN_DECAY, e]
+                # the activated axons' synapses recover towards full strength, the block drive decays; then each
+                # pulse in the step uses U of the resource and adds its charge to the block drive
+                x = 1.0 - (1.0 - stim[S_SYN, e]) * p[P_SYN_DECAY, e]
+                z = stim[S_BLOCK, e] * p[P_BLK_DECAY, e]
                 drive = 0.0
                 if dbs[0, e] > 0.0:
-                    for _ in range(_pulses_in(t0, dt, dbs[1, e], dbs[3, e], dbs[4, e], dbs[5, e])):
+                    pulses = _pulses_in(stim, e, t0, dt, dbs[1, e], dbs[3, e], dbs[4, e], dbs[5, e])
+                    for _ in range(pulses):
                         drive += x
                         x -= p[P_SYN_U, e] * x
-                syn[e] = x
+                    z += pulses * dbs[6, e]
+                    if pulses > 0:
+                        stim[S_BLANK, e] = blank_steps
+                stim[S_SYN, e] = x
+                stim[S_BLOCK, e] = z
                 volley[e] = drive / dt
-                frac[e] = dbs[0, e] if (dbs[4, e] <= t0 < dbs[5, e]) else 0.0
+                h = (z / p[P_BLK_HALF, e]) ** p[P_BLK_HILL, e]
+                frac[e] = dbs[0, e] * h / (1.0 + h)
         for c in range(n_ch):
             for e in range(n_envs):
                 cx = cortex[kc, c, e] + eta[c, e]
+                mv = move[c, e]
                 kap = p[P_DIFFUSE, e]
                 s_g = (1.0 - kap) * 0.5 * (hist[N_STN, s_sg0, c, e] + hist[N_STN, s_sg1, c, e]) + kap * sbar_g[e]
                 s_i = (1.0 - kap) * 0.5 * (hist[N_STN, s_sgi0, c, e] + hist[N_STN, s_sgi1, c, e]) + kap * sbar_i[e]
@@ -225,7 +275,7 @@ def advance(
                 d1 = 0.5 * (hist[N_D1, s_d1i0, c, e] + hist[N_D1, s_d1i1, c, e])
                 gi = 0.5 * (hist[N_GPI, s_git0, c, e] + hist[N_GPI, s_git1, c, e])
                 inp_d1 = p[P_W_CD1, e] * cx + p[P_BIAS + N_D1, e]
-                inp_d2 = p[P_W_CD2, e] * cx + p[P_BIAS + N_D2, e]
+                inp_d2 = p[P_W_CD2, e] * cx + p[P_BIAS + N_D2, e] + p[P_W_MOVE_D2, e] * mv
                 inp_s = p[P_W_CS, e] * cx - p[P_W_GS, e] * g_s + p[P_BIAS + N_STN, e]
                 inp_g = p[P_W_SG, e] * s_g - p[P_W_GG, e] * g_g - p[P_W_D2G, e] * d2 + p[P_BIAS + N_GPE, e]
                 inp_i = p[P_W_SGI, e] * s_i - p[P_W_GGI, e] * g_i - p[P_W_D1GI, e] * d1 + p[P_BIAS + N_GPI, e]
@@ -254,7 +304,19 @@ def advance(
                 v = 0.0
                 for c in range(n_ch):
                     v += soma[c, e]
-                band_power[e] = _band_step(band, band_zi, e, v / n_ch, band_power[e], band_alpha)
+                v /= n_ch
+                if stim[S_BLANK, e] > 0.0:  # the artefact's window: the amplifier holds its last clean sample
+                    v = stim[S_HELD, e]
+                    stim[S_BLANK, e] -= 1.0
+                else:
+                    stim[S_HELD, e] = v
+                y = _band_step(band, band_zi, e, v)
+                sense[k, e] = y
+                band_power[e] += band_alpha * (y * y - band_power[e])
+            for c in range(n_ch):
+                for e in range(n_envs):
+                    y = _band_step(band, gpi_band_zi, c * n_envs + e, hist[N_GPI, nxt, c, e])
+                    gpi_band_power[c, e] += band_alpha * (y * y - gpi_band_power[c, e])
         if use_noise:
             for c in range(n_ch):
                 for e in range(n_envs):
@@ -278,7 +340,7 @@ def advance(
     for c in range(n_ch):
         for e in range(n_envs):
             gpi_mean[c, e] *= inv
-            v = gpi_mean[c, e] + eta[c, e] + soma[c, e]
+            v = gpi_mean[c, e] + eta[c, e] + soma[c, e] + stim[S_BLOCK, e]
             for x in range(N_NUC):
                 v += u[x, c, e]
             if not (abs(v) < 1e300):
@@ -326,13 +388,13 @@ def fill_normals(state: np.ndarray, xi: np.ndarray) -> None:
 
 # ---- online band power -------------------------------------------------------------------------------------------
 @nb.njit(cache=True, inline="always")
-def _band_step(sos: np.ndarray, zi: np.ndarray, e: int, x: float, power: float, alpha: float) -> float:
+def _band_step(sos: np.ndarray, zi: np.ndarray, e: int, x: float) -> float:
     """One sample ``x`` of environment ``e`` through the second-order sections ``sos`` (direct form II transposed,
-    states ``zi[:, :, e]``); returns the updated moving average of the squared output."""
+    states ``zi[:, :, e]``); returns the filtered sample."""
     v = x
     for j in range(sos.shape[0]):
         y = sos[j, 0] * v + zi[j, 0, e]
         zi[j, 0, e] = sos[j, 1] * v - sos[j, 4] * y + zi[j, 1, e]
         zi[j, 1, e] = sos[j, 2] * v - sos[j, 5] * y
         v = y
-    return power + alpha * (v * v - power)
+    return v

@@ -18,7 +18,7 @@ from collections.abc import Mapping
 
 import numpy as np
 from scipy.optimize import brentq
-from scipy.signal import welch
+from scipy.signal import butter, hilbert, sosfiltfilt, welch
 
 from nms_gym.bg.circuit import linear_stability, simulate_bg
 from nms_gym.bg.params import BGParams
@@ -26,6 +26,7 @@ from nms_gym.bg.params import BGParams
 __all__ = [
     "BETA_BAND",
     "band_power",
+    "beta_bursts",
     "beta_power",
     "hopf_dopamine",
     "oscillation_amplitude",
@@ -58,6 +59,44 @@ def band_power(f: np.ndarray, p: np.ndarray, band: tuple[float, float] = BETA_BA
     """PSD ``p`` integrated over ``band`` (Hz), trapezoid rule: (spikes/s)²."""
     m = (f >= band[0]) & (f <= band[1])
     return float(np.trapezoid(p[m], f[m]))
+
+
+def beta_bursts(
+    t: np.ndarray,
+    x: np.ndarray,
+    t_start: float = 1.0,
+    half_width_hz: float = 3.0,
+    smooth_s: float = 0.2,
+    percentile: float = 75.0,
+) -> dict[str, float]:
+    """Beta bursts of a signal (e.g. the channel-mean STN rate), after Tinkhauser et al. 2017 (Brain 140:1053)
+    [unverified: the method as commonly described]: band-pass ±``half_width_hz`` around the beta peak (Welch, 13–30 Hz),
+    Hilbert amplitude envelope smoothed by a ``smooth_s`` moving average, bursts = the runs of the envelope above its
+    ``percentile``-th percentile.
+
+    Returns ``peak_hz``, ``envelope_cv`` (sd / mean of the smoothed envelope: 0 for a sustained oscillation of constant
+    amplitude, about 0.5 for noise-driven waxing and waning), ``median_burst_s`` and ``bursts_per_s``."""
+    x = np.asarray(x, dtype=np.float64)
+    x = x.mean(axis=1) if x.ndim == 2 else x
+    keep = t >= t_start
+    y = x[keep]
+    fs = 1.0 / float(t[1] - t[0])
+    f, p = stn_spectrum(t[keep], {"STN": y}, t_start)
+    pk = peak_frequency(f, p, BETA_BAND)
+    sos = butter(2, (pk - half_width_hz, pk + half_width_hz), btype="bandpass", fs=fs, output="sos")
+    env = np.abs(hilbert(sosfiltfilt(sos, y - y.mean())))
+    n = max(1, round(smooth_s * fs))
+    env = np.convolve(env, np.ones(n) / n, mode="same")
+    above = np.concatenate([[0], (env > np.percentile(env, percentile)).astype(np.int8), [0]])
+    edges = np.diff(above)
+    dur = (np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)) / fs
+    span = y.size / fs
+    return {
+        "peak_hz": float(pk),
+        "envelope_cv": float(env.std() / env.mean()),
+        "median_burst_s": float(np.median(dur)) if dur.size else 0.0,
+        "bursts_per_s": float(dur.size / span),
+    }
 
 
 def peak_frequency(f: np.ndarray, p: np.ndarray, band: tuple[float, float] = (2.0, 100.0)) -> float:

@@ -67,6 +67,14 @@ def _check_dt(dt: object) -> float:
     return dt
 
 
+def _rest_stim(n: int) -> np.ndarray:
+    """The stimulation state at rest (kernel ``S_*`` rows): full synaptic resource, no block, nothing blanked."""
+    stim = np.zeros((K.N_STIM, n))
+    stim[K.S_SYN] = 1.0
+    stim[K.S_LAST] = -math.inf
+    return stim
+
+
 def _pack_columns(params: BGParams, dt: float, dopamine: np.ndarray) -> np.ndarray:
     """(N_P, n_envs) kernel parameters, one column per environment's dopamine level."""
     cols = {}
@@ -79,8 +87,10 @@ def _pack_columns(params: BGParams, dt: float, dopamine: np.ndarray) -> np.ndarr
     return out
 
 
-def _relax(params: BGParams, dopamine: np.ndarray, cortex: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Equilibria (rates (N_NUC, n_ch, n), activations (N_NUC, n_ch, n)) for n (dopamine, cortex (n, n_ch)) pairs.
+def _relax(params: BGParams, dopamine: np.ndarray, cortex: np.ndarray,
+           movement: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Equilibria (rates (N_NUC, n_ch, n), activations (N_NUC, n_ch, n)) for n (dopamine, cortex (n, n_ch),
+    movement (n, n_ch) or None = 0) rows.
 
     Runs the kernel itself with every delay set to one step and no noise until nothing changes (the equilibria do not
     depend on the delays), so the equilibrium is that of exactly the integrated equations.
@@ -107,15 +117,17 @@ def _relax(params: BGParams, dopamine: np.ndarray, cortex: np.ndarray) -> tuple[
     eta = np.zeros((n_ch, n))
     xi = np.zeros((1, n_ch, n))
     cx = np.ascontiguousarray(cortex.T[None, :, :])
-    dbs = np.zeros((5, n))
-    syn = np.ones(n)
+    dbs = np.zeros((7, n))
+    stim = _rest_stim(n)
+    move = np.zeros((n_ch, n)) if movement is None else np.ascontiguousarray(movement.T)
     rec = np.zeros((1, K.N_REC, n_ch, n))
     gm = np.zeros((n_ch, n))
     step = 0
     chunk = 500
     prev = u.copy()
     for _ in range(200):  # up to 100 s of relaxation
-        ok = K.advance(p, dly, hist, u, eta, xi, False, cx, dbs, syn, False, step, chunk, _RELAX_DT, rec, False, gm, gm)
+        ok = K.advance(p, dly, hist, u, eta, xi, False, cx, move, dbs, stim, False, step, chunk, _RELAX_DT, rec, False,
+                       gm, gm)  # fmt: skip
         step += chunk
         if not ok:
             raise BGDivergenceError("equilibrium search: the state became non-finite")
@@ -219,6 +231,8 @@ class BGCircuit:
         band: (low, high) Hz of an online band-power tracker of the channel-mean STN somatic rate (e.g. the beta band
             (13, 30)); None = off. See :attr:`band_power`.
         band_tau: s, time constant of the tracker's moving average of the squared band-passed rate.
+        blank_s: s, the band tracker's artefact blanking: for this long from each stimulation pulse the electrode
+            sample is held at its last clean value (a whole number of ``dt``; 0 = none).
 
     Attributes:
         params, n_envs, n_channels, dt, control_dt, n_sub (steps per control period), time (s), step_index.
@@ -234,6 +248,7 @@ class BGCircuit:
         noise_streams: str = "shared",
         band: tuple[float, float] | None = None,
         band_tau: float = 0.25,
+        blank_s: float = 0.0,
     ) -> None:
         self.params = BGParams() if params is None else params
         if not isinstance(self.params, BGParams):
@@ -264,10 +279,14 @@ class BGCircuit:
             raise ValueError(f"noise_streams: expected 'shared' or 'per_env', got {noise_streams!r}")
         self.noise_streams = noise_streams
         self._streams = np.zeros(n, dtype=np.uint64)  # per-env SplitMix64 states
-        self._dbs = np.zeros((6, n))  # fraction, frequency, origin step, phase, on, off (see _kernel.advance)
+        self._dbs = np.zeros((7, n))  # amplitude, frequency, origin step, phase, on, off, charge (_kernel.advance)
         self._dbs[5] = math.inf
-        self._syn = np.ones(n)
+        self._dbs[6] = 1.0
+        self._stim = _rest_stim(n)
+        self._move = np.zeros((c, n))
         self._use_dbs = False
+        self._blank_steps = 0
+        self._sense = np.zeros((self.n_sub, n))
         self._rec = np.zeros((1, K.N_REC, c, n))
         self._gpi = np.zeros((c, n))
         self._soma = np.zeros((c, n))
@@ -285,6 +304,13 @@ class BGCircuit:
             self._band_zi = np.zeros((self._band.shape[0], 2, n))
             self._band_alpha = 1.0 - math.exp(-self.dt / band_tau)
             self._band_power = np.zeros(n)
+            self._gpi_band_zi = np.zeros((self._band.shape[0], 2, c * n))
+            self._gpi_band_power = np.zeros((c, n))
+        blank = float(blank_s) / self.dt
+        if not (math.isfinite(blank) and blank >= 0.0 and abs(blank - round(blank)) < 1e-6 and blank_s < control_dt):
+            raise ValueError(f"blank_s: expected a whole number of dt = {self.dt:g} s in [0, control_dt), "
+                             f"got {blank_s!r}")  # fmt: skip
+        self._blank_steps = round(blank)
         self.reset(seed=seed)
 
     # ------------------------------------------------------------------------------------------------------------------
@@ -318,7 +344,8 @@ class BGCircuit:
         (when given). The per-step ``dbs_amplitude`` of :meth:`step` overrides ``dbs.amplitude``.
         """
         if dbs is None:
-            self._use_dbs = bool(np.any(self._syn < 1.0))  # let the synapses recover in the kernel
+            # let the synapses recover and the block decay in the kernel
+            self._use_dbs = bool(np.any(self._stim[K.S_SYN] < 1.0) or np.any(self._stim[K.S_BLOCK] > 0.0))
             self._dbs[0] = 0.0
             return
         if not isinstance(dbs, DBS):
@@ -329,7 +356,14 @@ class BGCircuit:
         self._dbs[3] = dbs.onset_s
         self._dbs[4] = dbs.onset_s
         self._dbs[5] = dbs.end_s
+        self._dbs[6] = dbs.charge
+        self._stim[K.S_LAST] = -math.inf  # a new train: its first pulse at its onset
         self._use_dbs = True
+
+    def set_movement(self, movement: ArrayLike) -> None:
+        """Set the movement input of each channel (scalar, (n_ch,) or (n_envs, n_ch); 0 = at rest, 1 = moving),
+        held from the next step until changed; it is not reset by :meth:`reset` (an input, like the cortex)."""
+        self._move[...] = _row("movement", movement, self.n_envs, self.n_channels).T
 
     def reset(
         self,
@@ -382,22 +416,26 @@ class BGCircuit:
         cx = _row("cortex", c, self.n_envs, self.n_channels)
         self._default_cx[0][:, sel] = cx[sel].T
         # equilibria of the distinct (dopamine, cortex) rows, broadcast to the environments
-        keys = np.concatenate([self._dopamine[sel, None], cx[sel]], axis=1)
+        nc = self.n_channels
+        keys = np.concatenate([self._dopamine[sel, None], cx[sel], self._move[:, sel].T], axis=1)
         uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
-        rates, u = _relax(self.params, uniq[:, 0], uniq[:, 1:])
+        rates, u = _relax(self.params, uniq[:, 0], uniq[:, 1 : 1 + nc], uniq[:, 1 + nc :])
         inverse = np.asarray(inverse).reshape(-1)
         self._hist[..., sel] = rates[:, None, :, inverse]
         self._u[..., sel] = u[:, :, inverse]
         self._soma[:, sel] = rates[K.N_STN][:, inverse]
         self._eta[:, sel] = 0.0
-        self._syn[sel] = 1.0
+        self._stim[:, sel] = _rest_stim(sel.size)
         self._dbs[0, sel] = 0.0
         if self._band is not None:
             self._band_zi[..., sel] = 0.0
             self._band_power[sel] = 0.0
+            self._gpi_band_zi.reshape(self._band.shape[0], 2, self.n_channels, self.n_envs)[..., sel] = 0.0
+            self._gpi_band_power[:, sel] = 0.0
         if envs is None:
             self._dbs[...] = 0.0
             self._dbs[5] = math.inf
+            self._dbs[6] = 1.0
             self._use_dbs = False
             self.step_index = 0
         else:  # the reset environments' pulse clocks restart now (frequency and train limits kept)
@@ -435,7 +473,8 @@ class BGCircuit:
             dbs_amplitude: activated fraction of the STN per pulse, scalar or (n_envs,) in [0, 1]; it gates the
                 pulse train set by :meth:`set_dbs` (130 Hz, 60 µs by default when none was set). None = keep.
             dbs_frequency: pulse frequency (Hz), scalar or (n_envs,) in [0, 1000]; None = keep. The pulse times
-                stay ``phase + k / frequency`` on each environment's clock (a changed frequency re-times them).
+                follow each environment's last pulse by ``1 / frequency`` (a changed frequency takes effect from
+                the last pulse; amplitude 0 delivers none).
 
         Returns:
             GPi rate averaged over the period (spikes/s), shape (n_envs, n_channels).
@@ -491,19 +530,45 @@ class BGCircuit:
                 self._rng.standard_normal(out=self._xi)
         if self._band is None:
             ok = K.advance(
-                self._p, self._dly, self._hist, self._u, self._eta, self._xi, use_noise, cx, self._dbs, self._syn,
-                self._use_dbs, self.step_index, self.n_sub, self.dt, self._rec, False, self._gpi, self._soma,
+                self._p, self._dly, self._hist, self._u, self._eta, self._xi, use_noise, cx, self._move, self._dbs,
+                self._stim, self._use_dbs, self.step_index, self.n_sub, self.dt, self._rec, False, self._gpi,
+                self._soma,
             )  # fmt: skip
         else:
             ok = K.advance(
-                self._p, self._dly, self._hist, self._u, self._eta, self._xi, use_noise, cx, self._dbs, self._syn,
-                self._use_dbs, self.step_index, self.n_sub, self.dt, self._rec, False, self._gpi, self._soma,
-                self._band, self._band_zi, self._band_power, self._band_alpha,
+                self._p, self._dly, self._hist, self._u, self._eta, self._xi, use_noise, cx, self._move, self._dbs,
+                self._stim, self._use_dbs, self.step_index, self.n_sub, self.dt, self._rec, False, self._gpi,
+                self._soma,
+                self._band, self._band_zi, self._band_power, self._band_alpha, self._sense, self._blank_steps,
+                self._gpi_band_zi, self._gpi_band_power,
             )  # fmt: skip
         self.step_index += self.n_sub
         if not ok:
             _raise_divergence(self._u, self._eta, self.time)
         return self._gpi.T.copy()
+
+    @property
+    def gpi_beta_power(self) -> np.ndarray:
+        """The online band power of each channel's GPi rate ((spikes/s)², (n_envs, n_channels)), tracked like
+        :attr:`band_power`: the beta pattern of the output that the MLR readout sees."""
+        if self._band is None:
+            raise ValueError("gpi_beta_power: the circuit was built without a band (BGCircuit(..., band=(low, high)))")
+        return self._gpi_band_power.T.copy()
+
+    @property
+    def gpi_beta_view(self) -> np.ndarray:
+        """:attr:`gpi_beta_power` as a read-only view (n_channels, n_envs) for hot paths."""
+        v = self._gpi_band_power.view()
+        v.flags.writeable = False
+        return v
+
+    @property
+    def sensed_view(self) -> np.ndarray:
+        """The band-passed electrode samples of the last period (spikes/s, (n_sub, n_envs)), a read-only view
+        overwritten by the next step (only with a ``band``)."""
+        v = self._sense.view()
+        v.flags.writeable = False
+        return v
 
     @property
     def stn_rate(self) -> np.ndarray:
@@ -587,6 +652,7 @@ def simulate_bg(
     dbs: DBS | None = None,
     *,
     seed: int | None = 0,
+    movement: ArrayLike | None = None,
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Simulate one basal-ganglia circuit from its equilibrium.
 
@@ -602,6 +668,8 @@ def simulate_bg(
             the equilibrium for the first value.
         dbs: a :class:`DBS` pulse train to the STN, or None.
         seed: seed of the cortical fluctuation (``numpy.random.default_rng``); the same seed gives the same run.
+        movement: the movement input of each channel, held over the run (scalar or (n_channels,); 0 = at rest,
+            None = 0); the start is the equilibrium with it.
 
     Returns:
         ``(t, rates)``: ``t`` of shape (n + 1,) from 0 to n·dt, and ``rates`` mapping every name of
@@ -630,6 +698,8 @@ def simulate_bg(
     t = np.arange(n + 1) * dt
     cx_all = _cortex_series(cortex, t[:-1], n_ch, params.cortex_rate)
     circ = BGCircuit(params, n_envs=1, dt=dt, control_dt=dt, seed=seed)
+    if movement is not None:
+        circ.set_movement(movement)
     circ.reset(seed=seed, cortex=cx_all[0])
     if dbs is not None:
         circ.set_dbs(dbs)
@@ -650,8 +720,8 @@ def simulate_bg(
         rec = np.empty((m, K.N_REC, n_ch, 1))
         gm = np.empty((n_ch, 1))
         ok = K.advance(
-            circ._p, circ._dly, circ._hist, circ._u, circ._eta, xi, use_noise, cx, circ._dbs,
-            circ._syn, circ._use_dbs, k0, m, dt, rec, True, gm, circ._soma,
+            circ._p, circ._dly, circ._hist, circ._u, circ._eta, xi, use_noise, cx, circ._move, circ._dbs,
+            circ._stim, circ._use_dbs, k0, m, dt, rec, True, gm, circ._soma,
         )  # fmt: skip
         if not ok:
             _raise_divergence(circ._u, circ._eta, (k0 + m) * dt)

@@ -30,6 +30,7 @@ import numpy as np
 from nms_gym.bg.analysis import (
     BETA_BAND,
     band_power,
+    beta_bursts,
     hopf_dopamine,
     oscillation_amplitude,
     oscillation_onset_dopamine,
@@ -83,16 +84,62 @@ def _kick(c0: float):
 
 
 def _mlr_run(params: BGParams, steps: int, seed: int, dbs: DBS | None, dt: float) -> np.ndarray:
-    """Commands from the stepper's per-step GPi (channel 0), after a 1-s settling period: shape (steps, 4)."""
-    circ = BGCircuit(params, n_envs=1, dt=dt, seed=seed)
+    """Commands from the stepper's per-step GPi (channel 0) and its beta pattern (the pattern-sensitive readout),
+    after a 1-s settling period: shape (steps, 4)."""
+    circ = BGCircuit(params, n_envs=1, dt=dt, seed=seed, band=BETA_BAND)
     for _ in range(50):
         circ.step()
     if dbs is not None:
         circ.set_dbs(dbs)
         for _ in range(25):
             circ.step()
-    gpi = np.array([circ.step()[0, 0] for _ in range(steps)])
-    return mlr_command_from_gpi(gpi)
+    gpi, beta = np.empty(steps), np.empty(steps)
+    for k in range(steps):
+        gpi[k] = circ.step()[0, 0]
+        beta[k] = circ.gpi_beta_power[0, 0]
+    return mlr_command_from_gpi(gpi, gpi_beta_power=beta)
+
+
+def operating_point_study(
+    dopamine: float = 0.1,
+    amplitudes: Sequence[float] = (0.3, 0.6, 1.0),
+    frequencies: Sequence[float] = (0.5, 1.0, 5.0, 20.0, 50.0, 80.0, 130.0, 185.0),
+    seeds: Sequence[int] = (0, 1, 2),
+    duration: float = 20.0,
+    dt: float = 0.001,
+) -> dict[str, Any]:
+    """The DBS operating point (``nms_gym/DBS-v1``'s dopamine): beta power against healthy, its bursts, the
+    movement input's desynchronisation, and the stimulation's frequency response (percent beta-power suppression,
+    seeds paired, averaged over them)."""
+    p = BGParams(dopamine=dopamine)
+
+    def power(params: BGParams, dbs: DBS | None = None, movement: float | None = None) -> float:
+        return float(np.mean([beta_power_of(simulate_bg(params, duration, dt, dbs=dbs, seed=s, movement=movement))
+                              for s in seeds]))  # fmt: skip
+
+    off = power(p)
+    bursts = [beta_bursts(*_stn(simulate_bg(p, duration, dt, seed=s))) for s in seeds]
+    return {
+        "dopamine": dopamine,
+        "beta_power": off,
+        "beta_power_healthy": power(BGParams()),
+        "envelope_cv": float(np.mean([b["envelope_cv"] for b in bursts])),
+        "median_burst_s": float(np.mean([b["median_burst_s"] for b in bursts])),
+        "movement_beta_reduction_percent": 100.0 * (1.0 - power(p, movement=1.0) / off),
+        "suppression_percent": {
+            f"{a:g}": {f"{f:g}": 100.0 * (1.0 - power(p, DBS(a, f)) / off) for f in frequencies} for a in amplitudes
+        },
+        "note": f"{len(seeds)} seeds x {duration:g} s at dt {dt * 1e3:g} ms; beta power from 1 s (Welch, 13-30 Hz)",
+    }
+
+
+def beta_power_of(run: tuple[np.ndarray, dict[str, np.ndarray]]) -> float:
+    f, s = stn_spectrum(*run)
+    return band_power(f, s)
+
+
+def _stn(run: tuple[np.ndarray, dict[str, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    return run[0], run[1]["STN"]
 
 
 def benchmark_stepper(
@@ -218,6 +265,17 @@ def run_bg_experiment(
     m["selection"] = sel
     m["selection_correct"] = bool(sel[healthy]["gpi_selected"] < sel[healthy]["gpi_other"])
     m["selection_correct_by_dopamine"] = {k: bool(v["gpi_selected"] < v["gpi_other"]) for k, v in sel.items()}
+    contrast = {}
+    for s_hi in (22.0, 25.0, 30.0):
+        for d in (max(levels), most_depleted):
+            run = simulate_bg(base.replace(dopamine=d), exp.selection_duration, exp.dt, cortex=[s_hi, base.cortex_rate],
+                              seed=exp.seed)  # fmt: skip
+            contrast.setdefault(f"{s_hi:g}", {})[_key(d)] = selection_metrics(*run)["contrast"]
+    m["selection_contrast_by_salience"] = contrast
+    m["rate_change_percent_depleted"] = {
+        x: 100.0 * (means[dep][x] / means[healthy][x] - 1.0) for x in ("STN", "GPe", "GPi")
+    }  # fmt: skip
+    m["operating_point"] = operating_point_study()
 
     # 4. GPi -> MLR command --------------------------------------------------------------------------------------------
     mlr, mlr_cmds = {}, {}

@@ -87,24 +87,27 @@ class BGParams:
 
         τ_X du_X/dt = −u_X + I_X(t),      r_X = M_X / (1 + ((M_X − B_X)/B_X) e^(−4 u_X / M_X))
 
-        I_D1   = w_CStr (1 + λ) C_i + I0_Str            I_D2 = w_CStr (1 − λ) C_i + I0_Str
+        I_D1   = w_CStr (1 + λ) C_i + I0_Str      I_D2 = w_CStr (1 − λ) C_i + I0_Str + d2_drive + w_move_D2 m_i
         I_STN  = w_CS C_i − w_GS GPe_i(t − T_GS) + I0_STN
         I_GPe  = w_SG S̃(t − T_SG) − w_GG GPe_i(t − T_GG) − w_D2G D2_i(t − T_D2G) + I0_GPe
         I_GPi  = w_SGPi S̃(t − T_SGPi) − w_GGPi GPe_i(t − T_GGPi) − w_D1GPi D1_i(t − T_D1GPi) + I0_GPi
         I_Thal = w_CThal C_i − w_GPiThal GPi_i(t − T_GPiThal) + I0_Thal
         S̃      = (1 − stn_diffuse) STN_i + stn_diffuse · mean_j STN_j
 
+    m_i is channel i's movement input (0 at rest, 1 moving; :meth:`BGCircuit.set_movement`).
     C_i is channel i's cortical rate (tonic ``cortex_rate`` by default, plus an Ornstein–Uhlenbeck fluctuation of sd
     ``noise_sd`` and correlation time ``noise_tau``). The sigmoid is that of Nevado-Holgado, Terry & Bogacz (2010);
     the D1/D2 gains (1 ± λ) are those of Gurney, Prescott & Redgrave (2001). The dopamine level d ∈ [0, 1] sets
-    λ, w_CS, w_GS, w_SG and w_GG by linear interpolation between their ``*_healthy`` (d = 1) and ``*_depleted``
-    (d = 0) values. The tonic drives I0_X are not parameters: :meth:`tonic_drives` derives them so that the healthy
-    equilibrium (d = 1, default cortex) has the ``rate_*_healthy`` rates (the D2 rate then follows from the shared
+    λ, w_CS, w_GS, w_SG, w_GG and the extra D2 drive (0 when healthy) by linear interpolation between their
+    ``*_healthy`` (d = 1) and ``*_depleted`` (d = 0) values. The tonic drives I0_X are not parameters:
+    :meth:`tonic_drives` derives them so that the healthy equilibrium (d = 1, default cortex) has the
+    ``rate_*_healthy`` rates (the D2 rate then follows from the shared
     striatal drive). This activation ("voltage") form has the same equilibria and the same linearisation as HTB's
     rate form, hence HTB's oscillation conditions; it lets a stimulation current be integrated by the membrane.
 
     Every field has a default equal to ``nms_gym/bg/bg.toml`` (``[bg]``): ``BGParams(dopamine=0.3)`` changes one value.
-    See the TOML file for each value's unit and source.
+    See the TOML file for each value's unit and source; the stimulation model (pulse-driven block) is that of
+    :class:`DBS`.
     """
 
     dopamine: float = 1.0
@@ -145,9 +148,9 @@ class BGParams:
     rate_Thal_healthy: float = 20.0
     w_CStr: float = 2.25
     lambda_healthy: float = 0.2
-    lambda_depleted: float = -0.2
+    lambda_depleted: float = 0.0
     w_CS_healthy: float = 10.0
-    w_CS_depleted: float = 18.0
+    w_CS_depleted: float = 13.5
     w_GS_healthy: float = 5.0
     w_GS_depleted: float = 7.5
     w_SG_healthy: float = 3.0
@@ -155,14 +158,19 @@ class BGParams:
     w_GG_healthy: float = 1.0
     w_GG_depleted: float = 0.6
     w_D2G: float = 25.0
+    d2_drive_depleted: float = 10.5
     w_D1GPi: float = 6.0
     w_SGPi: float = 3.0
-    w_GGPi: float = 0.5
+    w_GGPi: float = 0.15
     w_CThal: float = 3.0
     w_GPiThal: float = 0.5
     stn_diffuse: float = 1.0
     dbs_release: float = 0.5
     dbs_recovery_tau: float = 0.06
+    dbs_block_tau: float = 0.2
+    dbs_block_half: float = 20.0
+    dbs_block_hill: float = 10.0
+    w_move_D2: float = -2.0
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
@@ -176,7 +184,8 @@ class BGParams:
         object.__setattr__(self, "n_channels", int(n))
         if not 0.0 <= self.dopamine <= 1.0:
             raise ConfigError(f"{owner}.dopamine: must lie in [0, 1] (1 = healthy), got {self.dopamine!r}")
-        positive = ("noise_tau", "dbs_recovery_tau", *(f"tau_{x}" for x in NUCLEI), *_DELAY_FIELDS)
+        positive = ("noise_tau", "dbs_recovery_tau", "dbs_block_tau", "dbs_block_half", "dbs_block_hill",
+                    *(f"tau_{x}" for x in NUCLEI), *_DELAY_FIELDS)  # fmt: skip
         for name in positive:
             if getattr(self, name) <= 0.0:
                 raise ConfigError(f"{owner}.{name}: must be > 0, got {getattr(self, name)!r}")
@@ -201,6 +210,7 @@ class BGParams:
             "w_GG_healthy",
             "w_GG_depleted",
             "w_D2G",
+            "d2_drive_depleted",
             "w_D1GPi",
             "w_SGPi",
             "w_GGPi",
@@ -237,6 +247,7 @@ class BGParams:
             "w_GS": _lerp(self.w_GS_healthy, self.w_GS_depleted, d),
             "w_SG": _lerp(self.w_SG_healthy, self.w_SG_depleted, d),
             "w_GG": _lerp(self.w_GG_healthy, self.w_GG_depleted, d),
+            "d2_drive": _lerp(0.0, self.d2_drive_depleted, d),
         }
 
     def tonic_drives(self) -> dict[str, float]:
@@ -288,6 +299,7 @@ class BGParams:
             p[K.P_A + i] = 4.0 / m
             p[K.P_B + i] = math.log((m - b) / b)
             p[K.P_BIAS + i] = drives[x]
+        p[K.P_BIAS + K.N_D2] += eff["d2_drive"]
         p[K.P_W_CD1] = self.w_CStr * (1.0 + eff["lambda"])
         p[K.P_W_CD2] = self.w_CStr * (1.0 - eff["lambda"])
         p[K.P_W_CS] = eff["w_CS"]
@@ -306,6 +318,10 @@ class BGParams:
         p[K.P_ETA_KICK] = self.noise_sd * math.sqrt(1.0 - a * a)
         p[K.P_SYN_U] = self.dbs_release
         p[K.P_SYN_DECAY] = math.exp(-dt / self.dbs_recovery_tau)
+        p[K.P_BLK_DECAY] = math.exp(-dt / self.dbs_block_tau)
+        p[K.P_BLK_HALF] = self.dbs_block_half
+        p[K.P_BLK_HILL] = self.dbs_block_hill
+        p[K.P_W_MOVE_D2] = self.w_move_D2
         return p
 
     @classmethod
@@ -327,23 +343,29 @@ class BGParams:
 class DBS:
     """A train of deep-brain-stimulation pulses delivered to the STN.
 
-    Pulse k starts at ``onset_s + k / frequency_hz`` (k = 0, 1, …) while ``onset_s <= t < offset_s``.
+    The first pulse starts at ``onset_s``, each next one ``1 / frequency_hz`` after the last, while
+    ``onset_s <= t < offset_s`` (a frequency changed during the train takes effect from the last pulse).
 
-    How a pulse enters the rate model: each pulse makes the activated fraction ``amplitude`` of the STN output
-    fire one volley (a spike in every activated axon), which reaches GPe and GPi at the STN's efferent delays through
-    depressing synapses (each volley uses the fraction ``BGParams.dbs_release`` of the available resource, which
-    recovers with ``BGParams.dbs_recovery_tau``); while the train is on, the activated fraction's own (intrinsic)
-    output is replaced by these volleys (collision with the stimulus-driven spikes). The STN's efferent rate is::
+    How pulses enter the rate model (pulses, not the train's being on, do the work): each pulse adds its charge
+    (``pulse_width_s`` / 60 µs) to a block drive z that decays with ``BGParams.dbs_block_tau``; the activated
+    fraction ``amplitude`` of the STN output is stimulus-locked in proportion ``b = h / (1 + h)``,
+    ``h = (z / dbs_block_half)^dbs_block_hill``, and its own (intrinsic) output is replaced by pulse-evoked volleys
+    that reach GPe and GPi at the STN's efferent delays through depressing synapses (each volley uses the fraction
+    ``BGParams.dbs_release`` of the available resource, which recovers with ``BGParams.dbs_recovery_tau``)::
 
-        STN_out = (1 − amplitude) · STN_soma + amplitude · Σ_k x(t_k) δ(t − t_k)
+        STN_out = (1 − amplitude · b) · STN_soma + amplitude · b · Σ_k x(t_k) δ(t − t_k)
 
-    with x the available resource (1 at rest). This is the "functional ablation" / informational-lesion reading of
-    STN high-frequency stimulation: Moran et al. 2011 (MPTP primates: pallidal mean rates unchanged, responses shaped
-    by short-term synaptic depression, the STN's information transmission cut) and Grill, Snyder & Miocinovic 2004
-    (NeuroReport 15:1137) [unverified]. Earlier models injected the pulse as a current into STN cells (Rubin &
+    with x the available resource (1 at rest). z averages ``charge · frequency · dbs_block_tau``, so with the
+    defaults 60-µs pulses reach half block at 100 Hz: below about 50 Hz a pulse-evoked spike replaces (resets) an
+    intrinsic one and the output keeps its rate and pattern, whatever the amplitude (no free lesion at 0–1 Hz);
+    at 130–185 Hz the activated cells' output is the pulse-locked train. This is the "functional ablation" /
+    informational-lesion reading of STN high-frequency stimulation: Moran et al. 2011 (MPTP primates: pallidal mean
+    rates unchanged, responses shaped by short-term synaptic depression, the STN's information transmission cut),
+    Grill, Snyder & Miocinovic 2004 (NeuroReport 15:1137) and Garcia et al. 2003 (J Neurosci 23:8743: silencing or
+    time-locked firing during HFS) [unverified]. Earlier models injected the pulse as a current into STN cells (Rubin &
     Terman 2004, J Comput Neurosci 16:211); in a population rate model, whose sigmoid caps the rate at M_STN, a
     60–90 µs current pulse changes the STN rate by only a few spikes/s, hence the volley form. The pulse width is
-    shorter than every time constant of the model: it is checked (0 < width < period) and recorded, not resolved.
+    shorter than every time constant of the model: it enters through the charge only.
 
     Attributes:
         amplitude: fraction of the STN output activated by each pulse, in [0, 1] (the model's stimulus strength;
@@ -385,6 +407,11 @@ class DBS:
             raise ConfigError(f"{owner}.onset_s: must be >= 0, got {self.onset_s!r}")
 
     @property
+    def charge(self) -> float:
+        """Charge per pulse relative to a 60-µs pulse of the same amplitude (the unit of the block drive)."""
+        return self.pulse_width_s / 60e-6
+
+    @property
     def end_s(self) -> float:
         """End of the train (s); ``inf`` when ``offset_s`` is None."""
         return math.inf if self.offset_s is None else self.offset_s
@@ -394,12 +421,14 @@ class DBS:
 class MLRMapParams:
     """Constants of the GPi → MLR map (:func:`nms_gym.bg.mlr_command_from_gpi`); defaults equal ``[mlr_map]``.
 
-    ``command = clip(neutral + gain · g, ranges)``, ``g = (GPi − gpi_ref) / gpi_scale``, for the four values
-    ``[i_inj, sigma_s, alpha_MLR, theta_MLR]``.
+    ``command = clip(neutral + gain · g, ranges)``, ``g = (GPi + pattern_gain · A_β − gpi_ref) / gpi_scale``, for the
+    four values ``[i_inj, sigma_s, alpha_MLR, theta_MLR]``; ``A_β = √(2 P_β)`` is the amplitude of the GPi's beta
+    pattern (``P_β`` its online beta power).
     """
 
-    gpi_ref: float = 70.0
-    gpi_scale: float = 50.0
+    gpi_ref: float = 74.0
+    gpi_scale: float = 108.0
+    pattern_gain: float = 8.0
     neutral_i_inj: float = 0.0
     neutral_sigma_s: float = 10.0
     neutral_alpha_MLR: float = 1.0
@@ -423,6 +452,9 @@ class MLRMapParams:
             object.__setattr__(self, f.name, _number(owner, f.name, getattr(self, f.name)))
         if self.gpi_scale <= 0.0:
             raise ConfigError(f"{owner}.gpi_scale: must be > 0, got {self.gpi_scale!r}")
+        if self.pattern_gain < 0.0:
+            raise ConfigError(f"{owner}.pattern_gain: must be >= 0 (synchronised inhibition is not excitation), "
+                              f"got {self.pattern_gain!r}")  # fmt: skip
         for name in ("i_inj", "sigma_s", "alpha_MLR", "theta_MLR"):
             lo, hi = getattr(self, f"{name}_min"), getattr(self, f"{name}_max")
             if not lo < hi:

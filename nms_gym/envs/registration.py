@@ -29,7 +29,7 @@ ENV_VARIANTS: dict[str, dict] = {
     "nms_gym/HipSwing-PD-severe-v0": {"impairments": "severe"},
     "nms_gym/HipSwing-PD-tremor-v0": {"impairments": "tremor"},
     "nms_gym/HipSwing-PD-freezing-v0": {"impairments": "freezing"},
-    "nms_gym/DBS-v0": {},
+    "nms_gym/DBS-v1": {},
     "nms_gym/Walk-v0": {},
 }
 #: registered ids -> the classes of ``nms_gym.envs`` they make: ``<name>Env`` and ``<name>VectorEnv``.

@@ -9,7 +9,7 @@ name              task
                   the v1 network: no ground, SN-limited swing, θ_MLR balance (``nms_gym/HipSwing-v1``)
 ``hip_swing``     the same task on the v0 network, whose toe strikes the ground (``nms_gym/HipSwing-v0``)
 ``dbs``           closed-loop deep-brain stimulation of the basal ganglia that drive the v1 hip swing
-                  (:mod:`nms_gym.tasks.dbs`, ``nms_gym/DBS-v0``)
+                  (:mod:`nms_gym.tasks.dbs`, ``nms_gym/DBS-v1``)
 ``walk``          walk at a target speed on the free body with the walking network, needing little aid
                   (:mod:`nms_gym.tasks.walk`, ``nms_gym/Walk-v0``)
 ================  ==================================================================================================

@@ -1,12 +1,14 @@
 """Closed-loop deep-brain stimulation: suppress the STN's beta oscillation while keeping the movement, at low energy.
 
 Level 1 of the seed paper's model, the basal-ganglia circuit (:mod:`nms_gym.bg`), runs at a depleted dopamine level
-(``dopamine``, 0.1 by default: deep in its beta regime) and drives the v1 hip swing through the GPi → MLR map
-(:mod:`nms_gym.upper`): dopamine loss alone makes the swing smaller and more variable. The agent is the stimulator:
-each control step it sets the activated fraction of the STN per pulse and the pulse frequency (the closed-loop DBS
-setting of Krylov et al. 2020, "Reinforcement learning for suppression of collective activity in oscillatory
-ensembles", Chaos 30:033126, and Lu et al. 2020, "Application of reinforcement learning to deep brain stimulation in
-a computational model of Parkinson's disease", IEEE TNSRE 28:339).
+(``dopamine``, 0.1 by default: just past its beta threshold, where beta comes in bursts) and drives the v1 hip swing
+through the pattern-sensitive GPi → MLR map (:mod:`nms_gym.upper`): dopamine loss alone makes the swing smaller and
+more variable. The agent is the stimulator: each control step it sets the amplitude (activated fraction of the STN)
+and the pulse frequency (the closed-loop DBS setting of Krylov et al. 2020, "Reinforcement learning for suppression
+of collective activity in oscillatory ensembles", Chaos 30:033126, and Lu et al. 2020, "Application of
+reinforcement learning to deep brain stimulation in a computational model of Parkinson's disease", IEEE TNSRE
+28:339). It observes an electrode (:data:`OBSERVATIONS`: a window of the band-passed, blanked STN signal behind a
+sensing latency, and its RMS) and the limb, never the population rates.
 
 Reward per step (weights from ``dbs.toml``; each term in ``info``; the reward is their sum, in this order)::
 
@@ -14,11 +16,12 @@ Reward per step (weights from ``dbs.toml``; each term in ``info``; the reward is
     reward_energy   = -w_energy   * amplitude^2 * frequency / energy_ref_hz
     reward_movement = -w_movement * min(|A_est - amplitude_ref| / amplitude_ref, 1)
 
-``beta_rms`` (spikes/s) is the root of the circuit's online beta power (the moving average, time constant 0.25 s, of
-the squared 13–30 Hz band-passed channel-mean STN rate); ``beta_ref_rms`` is its value at the task's dopamine level
-without stimulation, ``amplitude_ref`` the hip's peak-to-peak swing when healthy; the energy term is proportional to
-the total electrical energy delivered per second at a fixed pulse width (TEED ∝ V² f pw / R, Koss et al. 2005).
-``A_est`` is the hip's peak-to-peak angle over its last measured period (:mod:`nms_gym.tasks._swing`).
+``beta_rms`` (spikes/s) is the root of the electrode's online beta power now (the moving average, time constant
+0.25 s, of the squared 13–30 Hz band-passed, blanked channel-mean STN rate); ``beta_ref_rms`` is its value at the
+task's dopamine level without stimulation, ``amplitude_ref`` the hip's peak-to-peak swing when healthy; the energy
+term is proportional to the total electrical energy delivered per second at a fixed pulse width (TEED ∝ V² f pw / R,
+Koss et al. 2005). ``A_est`` is the hip's peak-to-peak angle over its last measured period
+(:mod:`nms_gym.tasks._swing`).
 
 At the end of an episode its metrics (after a 2 s warm-up) go into the last info: mean ``beta_rms``, mean energy,
 mean amplitude, the amplitude-weighted mean pulse frequency (NaN when nothing was delivered), and the hip's
@@ -109,16 +112,26 @@ def _default_params() -> DBSParams:
         return DBSParams.from_toml(p)
 
 
+N_LFP = 26
+"""Samples of the electrode window in the observation (``nms_gym/upper/bg.toml``: 260 ms at 10 ms spacing)."""
 OBSERVATIONS: tuple[ObsEntry, ...] = (
     ObsEntry("hip_angle", "rad", np.pi, -1.0, 1.0, "driven hip angle / pi (+ = flexion)"),
     ObsEntry("hip_speed", "rad/s", 10.0, -5.0, 5.0, "hip angular velocity / 10 rad/s"),
     ObsEntry("amplitude_estimate", "rad", 1.0, 0.0, 2.0, "hip peak-to-peak over the last period / 1 rad"),
-    ObsEntry("beta_rms", "spikes/s", 10.0, 0.0, 20.0, "RMS of the 13-30 Hz band-passed STN rate / 10"),
-    ObsEntry("STN", "spikes/s", 100.0, 0.0, 5.0, "channel-mean STN somatic rate / 100"),
-    ObsEntry("GPi", "spikes/s", 100.0, 0.0, 5.0, "GPi rate of the locomotor channel / 100"),
+    ObsEntry("lfp_beta_rms", "spikes/s", 10.0, 0.0, 5.0,
+             "RMS of the electrode's band-passed STN signal over the window / 10"),
+    *(ObsEntry(f"lfp_{k}", "spikes/s", 10.0, -5.0, 5.0,
+               f"electrode sample {k} of {N_LFP} (oldest first, 10 ms apart, newest 20 ms old) / 10")
+      for k in range(N_LFP)),
     ObsEntry("prev_dbs_amplitude", "1", 1.0, -1.0, 1.0, "previous normalised action: stimulation amplitude"),
     ObsEntry("prev_dbs_frequency", "1", 1.0, -1.0, 1.0, "previous normalised action: stimulation frequency"),
-)
+)  # fmt: skip
+# columns of the kernel state's ``bg`` array (the circuit's outputs this step)
+BG_BETA_RMS = 0  # spikes/s, the electrode's online beta RMS now (the reward's)
+BG_LFP_RMS = 1  # spikes/s, RMS of the electrode window (the observation's, behind the latency)
+BG_AMPLITUDE = 2  # 1, stimulation amplitude
+BG_FREQUENCY = 3  # Hz, pulse frequency
+N_BG = 4
 REWARD_TERMS = ("reward_beta", "reward_energy", "reward_movement")
 _OBS_SCALE, _OBS_LOW32, _OBS_HIGH32 = observation_bounds(OBSERVATIONS)
 _OBS_LOW = _OBS_LOW32.astype(np.float64)
@@ -138,8 +151,9 @@ class DBSKernelState(KernelStruct):
     Attributes:
         dt: control period (s); alpha: running-mean factor; hist, pos, filled, mean, prev, last_cross, period_est,
             amp_est: the hip's swing estimates (:func:`nms_gym.tasks._swing.update_swing`).
-        bg: (n, 5) the circuit's outputs this step: beta_rms (spikes/s), STN (spikes/s), GPi (spikes/s), stimulation
-            amplitude (1), frequency (Hz) (written by :meth:`DBSTask.take_upper_outputs`).
+        bg: (n, N_BG) the circuit's outputs this step, columns ``BG_*`` (written by
+            :meth:`DBSTask.take_upper_outputs`).
+        lfp: (n, N_LFP) the electrode window (spikes/s, oldest first).
         refs: (4,) beta_ref_rms, amplitude_ref, energy_ref_hz, warm-up (s).
         weights: (3,) w_beta, w_energy, w_movement.
         rows: (2,) int64 state rows of the hip angle and speed.
@@ -149,7 +163,7 @@ class DBSKernelState(KernelStruct):
     """
 
     _fields = ("dt", "alpha", "hist", "pos", "filled", "mean", "prev", "last_cross", "period_est", "amp_est", "bg",
-               "refs", "weights", "rows", "energy", "sums", "trace")  # fmt: skip
+               "lfp", "refs", "weights", "rows", "energy", "sums", "trace")  # fmt: skip
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -163,16 +177,17 @@ def _step(ks, st, action, prev_action, steps, terms, code):
         hip = y[i, hip_row]
         update_swing(i, hip, t[i], ks.dt, ks.alpha, ks.hist, ks.pos, ks.filled, ks.mean, ks.prev, ks.last_cross,
                      ks.period_est, ks.amp_est, FALLBACK_PERIOD_S)  # fmt: skip
-        energy = bg[i, 3] * bg[i, 3] * bg[i, 4] / refs[2]
+        amp, freq = bg[i, BG_AMPLITUDE], bg[i, BG_FREQUENCY]
+        energy = amp * amp * freq / refs[2]
         ks.energy[i] = energy
-        terms[i, 0] = -w[0] * min(bg[i, 0] / refs[0], 2.0)
+        terms[i, 0] = -w[0] * min(bg[i, BG_BETA_RMS] / refs[0], 2.0)
         terms[i, 1] = -w[1] * energy
         terms[i, 2] = -w[2] * min(abs(ks.amp_est[i] - refs[1]) / refs[1], 1.0)
         if t[i] >= refs[3]:
-            sums[i, 0] += bg[i, 0]
+            sums[i, 0] += bg[i, BG_BETA_RMS]
             sums[i, 1] += energy
-            sums[i, 2] += bg[i, 3]
-            sums[i, 3] += bg[i, 3] * bg[i, 4]  # amplitude-weighted: the frequency of the pulses delivered
+            sums[i, 2] += amp
+            sums[i, 3] += amp * freq  # amplitude-weighted: the frequency of the pulses delivered
             sums[i, 4] += 1.0
         trace[i, min(steps[i], cap)] = hip
 
@@ -186,11 +201,11 @@ def _observe(ks, st, prev_action, out):
         row[0] = y[i, rows[0]]
         row[1] = y[i, rows[1]]
         row[2] = ks.amp_est[i]
-        row[3] = bg[i, 0]
-        row[4] = bg[i, 1]
-        row[5] = bg[i, 2]
-        row[6] = prev_action[i, 0]
-        row[7] = prev_action[i, 1]
+        row[3] = bg[i, BG_LFP_RMS]
+        for k in range(N_LFP):
+            row[4 + k] = ks.lfp[i, k]
+        row[4 + N_LFP] = prev_action[i, 0]
+        row[5 + N_LFP] = prev_action[i, 1]
         write_observation(row, _OBS_SCALE, _OBS_LOW, _OBS_HIGH, out, i)
 
 
@@ -220,7 +235,8 @@ class DBSTask(Task):
         p = params
         self.kernel_state = DBSKernelState(
             **swing_arrays(n, control_dt, p.mean_tau, HISTORY_S, episode_steps, TRACE_CHUNK),
-            bg=np.zeros((n, 5)),
+            bg=np.zeros((n, N_BG)),
+            lfp=np.zeros((n, N_LFP)),
             refs=np.array([p.beta_ref_rms, p.amplitude_ref, p.energy_ref_hz, METRICS_WARMUP_S]),
             weights=np.array([p.w_beta, p.w_energy, p.w_movement]),
             rows=np.array([self.joints[0], layout.QDOT.start + self.joints[0]], dtype=np.int64),
@@ -235,16 +251,21 @@ class DBSTask(Task):
             state.y[i, self.joints] += rng.uniform(-p.initial_noise, p.initial_noise, 2)
         reset_swing(ks, rows, state.y[rows, self.joints[0]])
         ks.bg[rows] = 0.0
+        ks.lfp[rows] = 0.0
         ks.energy[rows] = 0.0
         ks.sums[rows] = 0.0
 
     def take_upper_outputs(self, outputs: dict[str, np.ndarray]) -> None:
-        bg = self.kernel_state.bg
-        bg[:, 0] = np.sqrt(outputs["beta_power"])
-        bg[:, 1] = outputs["stn"]
-        bg[:, 2] = outputs["gpi"][:, 0]
-        bg[:, 3] = outputs["dbs_amplitude"]
-        bg[:, 4] = outputs["dbs_frequency"]
+        ks = self.kernel_state
+        if outputs["lfp_window"].shape[1] != N_LFP:
+            raise ConfigError(f"dbs: the controller's electrode window has {outputs['lfp_window'].shape[1]} "
+                              f"samples, the observation {N_LFP} (nms_gym/upper/bg.toml lfp_window_s, "
+                              "lfp_spacing_s)")  # fmt: skip
+        ks.bg[:, BG_BETA_RMS] = np.sqrt(outputs["beta_power"])
+        ks.bg[:, BG_LFP_RMS] = np.sqrt(outputs["lfp_power"])
+        ks.bg[:, BG_AMPLITUDE] = outputs["dbs_amplitude"]
+        ks.bg[:, BG_FREQUENCY] = outputs["dbs_frequency"]
+        ks.lfp[:] = outputs["lfp_window"]
 
     def before_step(self, max_steps: int) -> None:
         self.kernel_state = grown_trace(self.kernel_state, max_steps, TRACE_CHUNK)
@@ -261,7 +282,8 @@ class DBSTask(Task):
         return {
             "hip_angle": state.y.item(row, self.joints[0]),
             "amplitude_estimate_rad": ks.amp_est.item(row),
-            "beta_rms": ks.bg.item(row, 0),
+            "beta_rms": ks.bg.item(row, BG_BETA_RMS),
+            "lfp_beta_rms": ks.bg.item(row, BG_LFP_RMS),
             "stimulation_energy": ks.energy.item(row),
         }
 
@@ -270,7 +292,8 @@ class DBSTask(Task):
         return {
             "hip_angle": state.y[:, self.joints[0]].copy(),
             "amplitude_estimate_rad": ks.amp_est.copy(),
-            "beta_rms": ks.bg[:, 0].copy(),
+            "beta_rms": ks.bg[:, BG_BETA_RMS].copy(),
+            "lfp_beta_rms": ks.bg[:, BG_LFP_RMS].copy(),
             "stimulation_energy": ks.energy.copy(),
         }
 

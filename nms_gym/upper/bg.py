@@ -2,10 +2,14 @@
 
 Per control step and row: the agent's physical action goes to the circuit — as the cortical drive of each channel
 (``inputs="cortex"``) or as the STN stimulator's amplitude and frequency (``inputs="dbs"``, cortex tonic) — the circuit
-advances one control period (:meth:`nms_gym.bg.BGCircuit.step`, ``dt`` steps), and the GPi rate of the locomotor
-channel (0), averaged over the period, becomes the CPG command ``[i_inj, σs, α_MLR, θ_MLR]``
-(:func:`nms_gym.bg.mlr_command_from_gpi`). The online beta power is the moving average of the squared 13–30 Hz
-band-passed channel-mean STN rate ((spikes/s)²); ``beta_rms = sqrt(beta_power)`` (spikes/s) is what is observed.
+advances one control period (:meth:`nms_gym.bg.BGCircuit.step`, ``dt`` steps), and the locomotor channel's (0) GPi
+rate averaged over the period, with the amplitude of its beta pattern, becomes the CPG command
+``[i_inj, σs, α_MLR, θ_MLR]`` (:func:`nms_gym.bg.mlr_command_from_gpi`).
+
+The electrode: each step's channel-mean STN somatic rate, held for ``blank_s`` from each stimulation pulse (artefact
+blanking), is band-passed (13–30 Hz); the online beta power is the moving average of its square ((spikes/s)²), and a
+ring of its samples gives the observation's window (``lfp_window_s`` at ``lfp_spacing_s``, ending ``lfp_latency_s``
+before the observation) and the window's mean square. No population rate reaches a DBS observation.
 """
 
 from __future__ import annotations
@@ -42,6 +46,10 @@ class BGControllerParams:
     cortex_range: tuple[float, float]  # spikes/s, cortical drive of a channel at action -1 .. +1
     dbs_amplitude_range: tuple[float, float]  # 1, activated STN fraction per pulse at action -1 .. +1
     dbs_frequency_range: tuple[float, float]  # Hz, pulse rate at action -1 .. +1
+    lfp_window_s: float  # s, span of the electrode window an observation shows
+    lfp_spacing_s: float  # s, spacing of the window's samples
+    lfp_latency_s: float  # s, sensing latency: the window ends this long before the observation
+    blank_s: float  # s, artefact blanking after each pulse (sample and hold)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.dt) and 0.0 < self.dt <= 0.002):
@@ -55,6 +63,16 @@ class BGControllerParams:
             if not (lo_min <= lo < hi <= hi_max):
                 raise ConfigError(f"BGControllerParams.{name}: expected {lo_min:g} <= low < high <= {hi_max:g}, "
                                   f"got {[lo, hi]}")  # fmt: skip
+        for name, lo, hi in (("lfp_window_s", self.dt, 2.0), ("lfp_spacing_s", self.dt, 0.1),
+                             ("lfp_latency_s", 0.0, 1.0), ("blank_s", 0.0, 0.005)):  # fmt: skip
+            v = getattr(self, name)
+            steps = v / self.dt
+            if not (math.isfinite(v) and lo <= v <= hi and abs(steps - round(steps)) < 1e-6):
+                raise ConfigError(f"BGControllerParams.{name}: expected a whole number of dt = {self.dt:g} s in "
+                                  f"[{lo:g}, {hi:g}] s, got {v!r}")  # fmt: skip
+        if round(self.lfp_window_s / self.dt) % round(self.lfp_spacing_s / self.dt):
+            raise ConfigError(f"BGControllerParams.lfp_spacing_s: must divide lfp_window_s = {self.lfp_window_s!r} s, "
+                              f"got {self.lfp_spacing_s!r}")  # fmt: skip
 
     @classmethod
     def from_toml(cls, path: str | Path) -> BGControllerParams:
@@ -81,15 +99,16 @@ def _as_dopamine(dopamine: Any) -> float:
 
 
 @nb.njit(cache=True)
-def _command_out(gpi_cn, mlr, gpi, command, cpg_command, cmd_low, cmd_half, normalised, normalise):
-    """The locomotor channel's GPi (row 0 of ``gpi_cn`` (n_ch, n)) → the command (n, 4) by the GPi → MLR map
-    (``mlr`` (6, 4): ref, scale, neutral, gain, low, high rows), given to every CPG of ``cpg_command`` (n, n_cpg, 4);
-    ``gpi`` (n, n_ch) keeps the rates; if ``normalise``, ``normalised`` (n, 4) = the command in [-1, 1] units."""
+def _command_out(gpi_cn, beta_cn, mlr, gpi, command, cpg_command, cmd_low, cmd_half, normalised, normalise):
+    """The locomotor channel's GPi (row 0 of ``gpi_cn`` (n_ch, n), its beta power row 0 of ``beta_cn``) → the command
+    (n, 4) by the GPi → MLR map (``mlr`` (7, 4): ref, scale, neutral, gain, low, high, pattern-gain rows), given to
+    every CPG of ``cpg_command`` (n, n_cpg, 4); ``gpi`` (n, n_ch) keeps the rates; if ``normalise``, ``normalised``
+    (n, 4) = the command in [-1, 1] units."""
     n_ch, n = gpi_cn.shape
     for i in range(n):
         for c in range(n_ch):
             gpi[i, c] = gpi_cn[c, i]
-        g = (gpi_cn[0, i] - mlr[0, 0]) / mlr[1, 0]
+        g = (gpi_cn[0, i] + mlr[6, 0] * np.sqrt(2.0 * beta_cn[0, i]) - mlr[0, 0]) / mlr[1, 0]
         for k in range(4):
             v = min(max(mlr[2, k] + mlr[3, k] * g, mlr[4, k]), mlr[5, k])
             command[i, k] = v
@@ -97,6 +116,32 @@ def _command_out(gpi_cn, mlr, gpi, command, cpg_command, cmd_low, cmd_half, norm
                 cpg_command[i, q, k] = v
             if normalise:
                 normalised[i, k] = (v - cmd_low[k]) / cmd_half[k] - 1.0
+
+
+@nb.njit(cache=True)
+def _sense_window(sense, ring, pos, lag, spacing, window, power):
+    """Push this period's electrode samples ``sense`` (n_sub, n) into each row's ring ``ring`` (n, L) from slot
+    ``pos``; write the window — ``K = window.shape[1]`` samples ``spacing`` apart, the newest ``lag`` samples before
+    the newest pushed — into ``window`` (n, K) and the mean square of every sample over the window's span (the
+    ``K · spacing`` samples up to the newest one shown) into ``power`` (n,). Returns the next slot."""
+    n_sub, n = sense.shape
+    L = ring.shape[1]
+    k_n = window.shape[1]
+    span = k_n * spacing
+    for i in range(n):
+        q = pos
+        for k in range(n_sub):
+            ring[i, q] = sense[k, i]
+            q = q + 1 if q + 1 < L else 0
+        newest = (q - 1 - lag) % L
+        acc = 0.0
+        for j in range(span):
+            v = ring[i, (newest - j) % L]
+            acc += v * v
+        power[i] = acc / span
+        for m in range(k_n):
+            window[i, k_n - 1 - m] = ring[i, (newest - m * spacing) % L]
+    return (pos + n_sub) % L
 
 
 @nb.njit(cache=True)
@@ -162,7 +207,16 @@ class BGController:
         if abs(steps - round(steps)) > 1e-9 or round(steps) < 1:
             raise ValueError(f"control_dt: must be a multiple of the basal ganglia's step {p.dt} s, got {control_dt}")
         self.circuit = BGCircuit(self.bg_params, n_envs=n, dt=p.dt, control_dt=control_dt, seed=0,
-                                 noise_streams="per_env", band=p.beta_band_hz, band_tau=p.beta_tau_s)  # fmt: skip
+                                 noise_streams="per_env", band=p.beta_band_hz, band_tau=p.beta_tau_s,
+                                 blank_s=p.blank_s)  # fmt: skip
+        # the electrode: a ring of the band-passed, blanked samples long enough for the window behind the latency
+        self._lfp_spacing = round(p.lfp_spacing_s / p.dt)
+        self._lfp_lag = round(p.lfp_latency_s / p.dt)
+        k_lfp = round(p.lfp_window_s / p.lfp_spacing_s)
+        self._lfp_ring = np.zeros((n, k_lfp * self._lfp_spacing + self._lfp_lag + self.circuit.n_sub))
+        self._lfp_pos = 0
+        self.lfp_window = np.zeros((n, k_lfp))
+        self.lfp_power = np.zeros(n)
         n_ch = self.bg_params.n_channels
         tonic = self.bg_params.cortex_rate
         if inputs == "cortex":
@@ -197,7 +251,8 @@ class BGController:
         self._amp = np.zeros(n)
         self._freq = np.zeros(n)
         m = self.mlr_map
-        self._mlr = np.stack([np.full(4, m.gpi_ref), np.full(4, m.gpi_scale), m.neutral, m.gain, m.low, m.high])
+        self._mlr = np.stack([np.full(4, m.gpi_ref), np.full(4, m.gpi_scale), m.neutral, m.gain, m.low, m.high,
+                              np.full(4, m.pattern_gain)])  # fmt: skip
         fields = self.action_fields
         self._low = np.array([f.low for f in fields])
         self._half = 0.5 * (np.array([f.high for f in fields]) - self._low)
@@ -215,6 +270,9 @@ class BGController:
         seeds = np.array([int(rng.integers(0, 2**63)) for rng in rngs], dtype=np.int64)
         gpi = self.circuit.reset(envs=rows, noise_seeds=seeds)
         self.gpi[rows] = gpi[rows]
+        self._lfp_ring[rows] = 0.0
+        self.lfp_window[rows] = 0.0
+        self.lfp_power[rows] = 0.0
         self._dbs[rows] = 0.0
         if self.inputs == "dbs":
             self._dbs[rows, 1] = self.action_fields[1].neutral
@@ -249,8 +307,10 @@ class BGController:
             self._amp[:] = physical[:, 0]
             self._freq[:] = physical[:, 1]
             gpi = self.circuit.advance_unchecked(self._cortex, self._amp, self._freq)
+        self._lfp_pos = _sense_window(self.circuit.sensed_view, self._lfp_ring, self._lfp_pos, self._lfp_lag,
+                                      self._lfp_spacing, self.lfp_window, self.lfp_power)  # fmt: skip
         norm = normalised is not None
-        _command_out(gpi, self._mlr, self.gpi, self.command, cpg_command,
+        _command_out(gpi, self.circuit.gpi_beta_view, self._mlr, self.gpi, self.command, cpg_command,
                      command_low if norm else self._low, command_half if norm else self._half,
                      normalised if norm else self.command, norm)  # fmt: skip
         return -1
@@ -258,11 +318,17 @@ class BGController:
     # ------------------------------------------------------------------------------------------------------------
     def outputs(self) -> dict[str, np.ndarray]:
         """Per-row outputs (physical units): ``gpi`` (n, n_ch), ``stn`` (n,) the channel-mean STN somatic rate,
-        ``beta_power`` (n,) in (spikes/s)², ``dopamine``, ``dbs_amplitude``, ``dbs_frequency`` (n,)."""
+        ``beta_power`` (n,) in (spikes/s)² (the electrode's band power now), ``lfp_window`` (n, K) the electrode's
+        band-passed samples behind the sensing latency (spikes/s), ``lfp_power`` (n,) their mean square over the
+        window, ``gpi_beta_power`` (n,) the locomotor channel's GPi beta power, ``dopamine``, ``dbs_amplitude``,
+        ``dbs_frequency`` (n,)."""
         return {
             "gpi": self.gpi.copy(),
             "stn": self.circuit.stn_rate,
             "beta_power": self.circuit.band_power,
+            "lfp_window": self.lfp_window.copy(),
+            "lfp_power": self.lfp_power.copy(),
+            "gpi_beta_power": self.circuit.gpi_beta_power[:, 0],
             "dopamine": self.circuit.dopamine,
             "dbs_amplitude": self._dbs[:, 0].copy(),
             "dbs_frequency": self._dbs[:, 1].copy(),
