@@ -22,7 +22,7 @@ from nms_gym.tasks.dbs import N_LFP, OBSERVATIONS
 ROOT = Path(__file__).resolve().parents[1]
 AMPLITUDES = (0.1, 0.25, 0.5, 0.75, 1.0)
 FREQUENCIES = (0.5, 1.0, 2.0, 10.0, 20.0, 50.0, 80.0, 130.0, 160.0, 185.0, 200.0)
-EPISODES = 3
+EPISODES = 8  # the agents' evaluation episodes (EVAL_SEED 10000 + 0..7): paired with the published agent
 HEALTHY_ROM = 1.02  # rad, the task's amplitude_ref (the healthy swing)
 
 

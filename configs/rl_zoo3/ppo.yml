@@ -28,10 +28,12 @@ nms_gym/HipSwing-PD-moderate-v0: *hip_swing
 nms_gym/HipSwing-PD-severe-v0: *hip_swing
 nms_gym/HipSwing-PD-tremor-v0: *hip_swing
 nms_gym/HipSwing-PD-freezing-v0: *hip_swing
-nms_gym/DBS-v0:                   # the settings of configs/agents/ppo_dbs.toml
+nms_gym/DBS-v1:                   # the settings of configs/agents/ppo_dbs.toml (gSDE: smooth exploration)
   <<: *hip_swing
-  n_timesteps: !!float 3e5
-  policy_kwargs: "dict(log_std_init=-0.5, net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh)"
+  n_timesteps: !!float 2e6
+  use_sde: true
+  sde_sample_freq: 50
+  policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh)"
 nms_gym/Walk-v0:                  # the settings of configs/agents/ppo_walk.toml (without its aid curriculum)
   <<: *hip_swing
   n_timesteps: !!float 4e5

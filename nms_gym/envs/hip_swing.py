@@ -80,7 +80,7 @@ _TEMPLATE = r"""<<TITLE>>
     | ``episode_steps`` | 1000 | the episode length the env assumes when it puts the clinical metrics in the last step's ``info`` (registered equal to ``max_episode_steps``; truncation itself is done by Gymnasium's ``TimeLimit``, so pass both to change the length: ``gym.make(id, max_episode_steps=N, episode_steps=N)``); ``env.unwrapped.engine.end_info(0)`` gives them at any time |
     | ``render_mode`` | None | ``"rgb_array"`` (480×480 uint8 stick figure) or ``"human"`` (a matplotlib window where a display exists; headless, the frames are kept in ``env.unwrapped.last_frame``) |
     | ``upper_controller`` | None | ``"agent"`` (default: the action is the command above) or ``"bg"``: the basal-ganglia circuit of ``nms_gym.bg`` stands between the agent and the CPG (``nms_gym.upper``). The action is then ``Box(-1, 1, (2,))``, the cortical drive of the two BG channels (locomotion, a competing action) over [0, 40] spikes/s (action 0 = the tonic 20), the locomotor channel's GPi rate sets the command through the GPi → MLR map, and the observation gains 5 entries (GPi of both channels and STN rate / 100 spikes/s, the STN's 13–30 Hz RMS / 10 spikes/s, the dopamine level): ``Box((33,))``; observation entries 24–27 are then the previous normalised *command* |
-    | ``dopamine`` | None | with ``upper_controller="bg"``: the circuit's dopamine level in [0, 1] (None = 1, healthy); lowering it alone makes the swing smaller and more variable (v1: 1.02 → 0.70 rad peak-to-peak at 0.1) |
+    | ``dopamine`` | None | with ``upper_controller="bg"``: the circuit's dopamine level in [0, 1] (None = 1, healthy); lowering it alone makes the swing smaller and more variable (v1: 1.02 → 0.74 rad hip ROM at 0.1) |
 
     ## Version History
 <<VERSION_HISTORY>>
@@ -123,7 +123,9 @@ HipSwingV1Env.__doc__ = _doc(
     """    * v1 (nms_gym 0.2): the paper's set-up without ground contact (v0's toe struck the ground); the MN/SN set retuned
       so that the sensory neurons limit the swing (``nms_gym/loop/hip_swing_v1.toml``, each value tagged with its
       reason); θ_MLR moves the two PF thresholds in opposite directions (the flexion/extension balance; in v0 it moved
-      both together). Same spaces, reward, task parameters and episode length as v0.
+      both together). Same spaces, reward, task parameters and episode length as v0. In nms_gym 0.4 the optional
+      ``upper_controller="bg"`` follows the revised circuit of ``nms_gym/DBS-v1`` (rates after the sources, a
+      pattern-sensitive GPi → MLR readout): the default env (``upper_controller="agent"``) is bit-identical.
     * v0 (nms_gym 0.1): initial version, registered unchanged (bit-identical trajectories) for the published results.""",
 )
 
