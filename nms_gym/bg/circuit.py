@@ -558,17 +558,13 @@ class BGCircuit:
     @property
     def gpi_beta_view(self) -> np.ndarray:
         """:attr:`gpi_beta_power` as a read-only view (n_channels, n_envs) for hot paths."""
-        v = self._gpi_band_power.view()
-        v.flags.writeable = False
-        return v
+        return _readonly(self._gpi_band_power)
 
     @property
     def sensed_view(self) -> np.ndarray:
         """The band-passed electrode samples of the last period (spikes/s, (n_sub, n_envs)), a read-only view
         overwritten by the next step (only with a ``band``)."""
-        v = self._sense.view()
-        v.flags.writeable = False
-        return v
+        return _readonly(self._sense)
 
     @property
     def stn_rate(self) -> np.ndarray:
@@ -578,18 +574,21 @@ class BGCircuit:
     @property
     def stn_somatic(self) -> np.ndarray:
         """The STN somatic rate now, a read-only view (spikes/s, shape (n_channels, n_envs)) for hot paths."""
-        v = self._soma.view()
-        v.flags.writeable = False
-        return v
+        return _readonly(self._soma)
 
     @property
     def band_power_view(self) -> np.ndarray:
         """:attr:`band_power` as a read-only view (updated in place by each step) for hot paths."""
         if self._band is None:
             raise ValueError("band_power: the circuit was built without a band (BGCircuit(..., band=(low, high)))")
-        v = self._band_power.view()
-        v.flags.writeable = False
-        return v
+        return _readonly(self._band_power)
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (the hot-path accessors: the caller sees the state, cannot write it)."""
+    v = a.view()
+    v.flags.writeable = False
+    return v
 
 
 def _raise_divergence(u: np.ndarray, eta: np.ndarray, t: float) -> None:
