@@ -1,4 +1,4 @@
-"""Headless stick-figure renderer for the gait2de body (numpy only), with an optional matplotlib window.
+"""Headless stick-figure renderer for the gait2de body (Pillow's ``ImageDraw``), with an optional matplotlib window.
 
 >>> import numpy as np
 >>> from nms_gym.render import STANDING_STICK, StickFigureRenderer
@@ -18,11 +18,12 @@ What is drawn (world units are metres; the figure faces +x):
   the stick points (offsets of a few cm perpendicular to the segments, see ``_MUSCLE_COEF``), coloured by
   activation on a ramp from grey-blue (0) through mauve to red (1) whose luminance falls monotonically, and
   thickening with activation; activations are clipped to [0, 1]; left-leg muscles are half transparent and the
-  most active muscles are drawn on top.
+  most active muscles are drawn on top;
+* an optional text overlay (Pillow's default TrueType font, scaled to the frame).
 
-Rasterisation is vectorised numpy: each primitive (capsule = segment with round caps, disc, triangle) is evaluated
-only on its bounding box, and each thin muscle line only on a band of pixels across it, then alpha-blended with a
-one-pixel anti-aliasing ramp. A 480 x 480 frame takes about 1.1-1.4 ms on one core of the development machine.
+Drawing is Pillow's ``ImageDraw`` (lines, ellipses, polygons; translucent fills blended by its ``"RGBA"`` mode) on a
+frame ``SUPERSAMPLE`` times the size, box-filtered down: the anti-aliasing. The background and, for a fixed window,
+the ground are drawn once per renderer.
 
 The world window ``view`` is fitted into the frame with one scale for x and y (no distortion): the axis with spare
 room shows more of the world, centred on the requested window.
@@ -38,6 +39,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from PIL import Image, ImageDraw, ImageFont
 
 from .body import layout
 
@@ -171,266 +173,67 @@ class RenderConfig:
         return min(self.width / (x1 - x0), self.height / (y1 - y0))
 
 
-# ---- rasteriser ---------------------------------------------------------------------------------------------------
+# ---- drawing -----------------------------------------------------------------------------------------------------
+SUPERSAMPLE = 3  # the frame is drawn this many times larger and box-filtered down (anti-aliasing)
 
 
-def _dist(ex: np.ndarray, ey: np.ndarray) -> np.ndarray:
-    """sqrt(ex² + ey²) (np.hypot is several times slower)."""
-    d = ex * ex + ey * ey
-    return np.sqrt(d, out=d)
+class _Canvas:
+    """Pillow primitives on a supersampled RGB image, in the frame's pixel coordinates (x right, y down, pixel
+    centres at +0.5); :meth:`frame` box-filters it down to the frame."""
+
+    def __init__(self, width: int, height: int, base: Image.Image):
+        self.w, self.h, self.k = width, height, SUPERSAMPLE
+        self.img = base.copy()
+        self.draw = ImageDraw.Draw(self.img, "RGBA")
+
+    def _xy(self, x: float, y: float) -> tuple[float, float]:
+        # snapped to 1/64 of a supersampled pixel: coordinates that differ by rounding alone (a figure shifted by a
+        # whole number of tick spacings in follow mode) draw the same pixels
+        return round(x * self.k * 64.0) / 64.0, round(y * self.k * 64.0) / 64.0
+
+    def line(self, ax: float, ay: float, bx: float, by: float, r: float, colour: tuple, alpha: float = 1.0) -> None:
+        """A band of half-width ``r`` (pixels) with flat ends (a muscle), blended with opacity ``alpha``."""
+        fill = (*colour, round(255 * alpha))
+        self.draw.line([self._xy(ax, ay), self._xy(bx, by)], fill=fill, width=max(1, round(2.0 * r * self.k)))
+
+    def capsule(self, ax: float, ay: float, bx: float, by: float, r: float, colour: tuple) -> None:
+        """A segment of radius ``r`` (pixels) with round caps."""
+        self.line(ax, ay, bx, by, r, colour)
+        for x, y in ((ax, ay), (bx, by)):
+            self.disc(x, y, r, colour)
+
+    def disc(self, cx: float, cy: float, r: float, colour: tuple) -> None:
+        x, y = self._xy(cx, cy)
+        rk = r * self.k
+        self.draw.ellipse((x - rk, y - rk, x + rk, y + rk), fill=colour)
+
+    def polygon(self, pts: np.ndarray, colour: tuple) -> None:
+        self.draw.polygon([self._xy(float(x), float(y)) for x, y in pts], fill=colour)
+
+    def text(self, x: float, y: float, text: str, size: int, colour: tuple, backing: tuple) -> None:
+        font = _font(size * self.k)
+        at = self._xy(x, y)
+        box = self.draw.multiline_textbbox(at, text, font=font, spacing=size * self.k // 3)
+        pad = self.k
+        self.draw.rectangle((box[0] - pad, box[1] - pad, box[2] + pad, box[3] + pad), fill=backing)
+        self.draw.multiline_text(at, text, font=font, fill=colour, spacing=size * self.k // 3)
+
+    def frame(self) -> np.ndarray:
+        small = self.img.resize((self.w, self.h), Image.Resampling.BOX)
+        return np.ascontiguousarray(np.asarray(small, dtype=np.uint8))
 
 
-class _Raster:
-    """Primitives drawn onto ``self.img``, an (H, W, 3) uint8 C-contiguous image, in pixel coordinates (x right,
-    y down, pixel centres at +0.5).
-
-    Colours are rows of a palette, each pre-tiled to (3 W,) float32, so that blending works on (h, 3 w) arrays and
-    every numpy loop runs along whole rows (broadcasting a per-pixel alpha over a trailing axis of 3 is several
-    times slower). Coverage is 0..1 with a one-pixel anti-aliasing ramp.
-    """
-
-    def __init__(self, width: int, height: int, colours: np.ndarray):
-        self.w, self.h = width, height
-        self.xs = np.arange(width, dtype=np.float32) + np.float32(0.5)  # pixel-centre x
-        self.ys = (np.arange(height, dtype=np.float32) + np.float32(0.5))[:, None]  # pixel-centre y, as a column
-        self.palette = np.tile(np.asarray(colours, dtype=np.float32), (1, width))  # (n, 3 W)
-        self._ar3 = np.arange(3 * width, dtype=np.intp)
-        self._idx_f = np.arange(max(width, height) + 1, dtype=np.float64)
-        self.img = np.zeros((height, width, 3), dtype=np.uint8)
-        self._flat = self.img.reshape(-1)
-
-    def target(self, img: np.ndarray) -> None:
-        """Draw onto ``img`` from now on."""
-        assert img.shape == (self.h, self.w, 3) and img.dtype == np.uint8 and img.flags.c_contiguous
-        self.img = img
-        self._flat = img.reshape(-1)
-
-    def _box(self, xmin: float, xmax: float, ymin: float, ymax: float) -> tuple[int, int, int, int] | None:
-        c0 = max(math.floor(xmin), 0)
-        c1 = min(math.ceil(xmax) + 1, self.w)
-        r0 = max(math.floor(ymin), 0)
-        r1 = min(math.ceil(ymax) + 1, self.h)
-        if c0 >= c1 or r0 >= r1:
-            return None
-        return c0, c1, r0, r1
-
-    def _blend_box(self, box: tuple[int, int, int, int], cover: np.ndarray, colour: int) -> None:
-        c0, c1, r0, r1 = box
-        sub = self.img[r0:r1, c0:c1].reshape(r1 - r0, 3 * (c1 - c0))  # a view: each row's (w, 3) block is contiguous
-        s = sub + np.float32(0.5)  # float32; the +0.5 rounds the final cast
-        s += (self.palette[colour, 3 * c0 : 3 * c1] - s) * cover.reshape(-1).repeat(3).reshape(s.shape)
-        sub[...] = s
-
-    def capsule(self, ax: float, ay: float, bx: float, by: float, r: float, colour: int, alpha: float = 1.0) -> None:
-        """A segment a→b with round caps, radius ``r`` (pixels), palette colour ``colour``, opacity ``alpha``."""
-        pad = r + 1.0
-        dx, dy = bx - ax, by - ay
-        ll = dx * dx + dy * dy
-        box = self._box(min(ax, bx) - pad, max(ax, bx) + pad, min(ay, by) - pad, max(ay, by) + pad)
-        if box is None:
-            return
-        c0, c1, r0, r1 = box
-        px = self.xs[c0:c1] - np.float32(ax)
-        py = self.ys[r0:r1] - np.float32(ay)
-        if ll > 1e-12:
-            t = px * np.float32(dx / ll) + py * np.float32(dy / ll)
-            np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)
-            d = _dist(px - t * np.float32(dx), py - t * np.float32(dy))
-        else:
-            d = _dist(px, py)
-        cover = np.subtract(np.float32(r + 0.5), d, out=d)
-        np.minimum(np.maximum(cover, 0.0, out=cover), 1.0, out=cover)
-        if alpha != 1.0:
-            cover *= np.float32(alpha)
-        self._blend_box(box, cover, colour)
-
-    def line(self, ax: float, ay: float, bx: float, by: float, r: float, colour: int, alpha: float = 1.0) -> None:
-        """A thin line a→b of half-width ``r`` (pixels) with square-ish ends: cheaper than :meth:`capsule`.
-
-        Evaluated per major-axis pixel (rows if steep, columns if shallow) on a band of pixels across the line;
-        coverage = perpendicular-distance ramp x the fraction of the pixel's major extent inside [a, b]. Falls
-        back to :meth:`capsule` for very short lines or near the image border.
-        """
-        steep = abs(by - ay) >= abs(bx - ax)
-        if steep:  # major axis y (rows), minor axis x (columns)
-            ma, mi, mb, mib, nmaj, nmin = ay, ax, by, bx, self.h, self.w
-        else:
-            ma, mi, mb, mib, nmaj, nmin = ax, ay, bx, by, self.w, self.h
-        if mb < ma:
-            ma, mi, mb, mib = mb, mib, ma, mi
-        if mb - ma < 2.0:
-            self.capsule(ax, ay, bx, by, r, colour, alpha)
-            return
-        slope = (mib - mi) / (mb - ma)  # |slope| <= 1
-        sec = math.sqrt(1.0 + slope * slope)
-        half = (r + 1.0) * sec  # minor-axis half width of the band
-        nb = math.ceil(2.0 * half) + 2
-        lo, hi = max(math.floor(ma), 0), min(math.ceil(mb), nmaj)
-        if hi <= lo:
-            return
-        s_lo = math.floor(mi + (lo + 0.5 - ma) * slope - half)
-        s_hi = math.floor(mi + (hi - 0.5 - ma) * slope - half)
-        if min(s_lo, s_hi) < 1 or max(s_lo, s_hi) + nb > nmin - 1:
-            self.capsule(ax, ay, bx, by, r, colour, alpha)
-            return
-        j = self._idx_f[lo:hi]  # major pixel indices (float64)
-        c = j * slope + (mi + (0.5 - ma) * slope)  # line centre (minor axis) at each major pixel centre
-        start = np.floor(c - half)
-        # perpendicular distance of pixel centre (start + k + 0.5) from the line: (start + k + 0.5 - c) cos(phi)
-        cos = 1.0 / sec
-        rowterm = start - c
-        rowterm *= cos
-        u = rowterm.astype(np.float32)[:, None] + (self.xs[:nb] * np.float32(cos))  # xs = pixel index + 0.5
-        np.abs(u, out=u)
-        cover = np.subtract(np.float32(r + 0.5), u, out=u)
-        np.minimum(np.maximum(cover, 0.0, out=cover), 1.0, out=cover)
-        # square ends: the first and last major pixels are only partly inside [ma, mb]
-        cover[0] *= np.float32(min(max(lo + 1.0 - ma, 0.0), 1.0))
-        cover[-1] *= np.float32(min(max(mb - (hi - 1.0), 0.0), 1.0))
-        if alpha != 1.0:
-            cover *= np.float32(alpha)
-        if steep:
-            base = j * (3 * self.w) + start * 3.0
-            offs = self._ar3[: 3 * nb]
-        else:
-            base = j * 3.0 + start * (3 * self.w)
-            offs = ((np.arange(nb, dtype=np.intp) * (3 * self.w))[:, None] + np.arange(3, dtype=np.intp)).reshape(-1)
-        idx = base.astype(np.intp)[:, None] + offs
-        s = self._flat[idx] + np.float32(0.5)
-        s += (self.palette[colour, : 3 * nb] - s) * cover.reshape(-1).repeat(3).reshape(s.shape)
-        self._flat[idx.reshape(-1)] = s.astype(np.uint8).reshape(-1)
-
-    def disc(self, cx: float, cy: float, r: float, colour: int) -> None:
-        """A filled circle of radius ``r`` (pixels)."""
-        self.capsule(cx, cy, cx, cy, r, colour)
-
-    def triangle(self, pts: np.ndarray, colour: int) -> None:
-        """A filled triangle (3, 2) in pixel coordinates (either winding)."""
-        (x0, y0), (x1, y1), (x2, y2) = pts.tolist()
-        box = self._box(min(x0, x1, x2) - 1, max(x0, x1, x2) + 1, min(y0, y1, y2) - 1, max(y0, y1, y2) + 1)
-        if box is None:
-            return
-        area2 = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
-        if abs(area2) < 1e-9:
-            return
-        sign = 1.0 if area2 > 0 else -1.0
-        c0, c1, r0, r1 = box
-        px = self.xs[c0:c1]
-        py = self.ys[r0:r1]
-        sd = None
-        for ax, ay, bx, by in ((x0, y0, x1, y1), (x1, y1, x2, y2), (x2, y2, x0, y0)):
-            ex, ey = bx - ax, by - ay
-            k = sign / math.hypot(ex, ey)
-            # signed distance (pixels) to the edge's line, positive inside, +0.5 for the anti-aliasing ramp
-            d = px * np.float32(-ey * k) + (py * np.float32(ex * k) + np.float32((ax * ey - ay * ex) * k + 0.5))
-            sd = d if sd is None else np.minimum(sd, d, out=sd)
-        assert sd is not None
-        np.minimum(np.maximum(sd, 0.0, out=sd), 1.0, out=sd)
-        self._blend_box(box, sd, colour)
-
-    def below(self, y: float, colour: int) -> None:
-        """Fill every row below pixel-y ``y`` (the partly covered first row is blended)."""
-        r0 = max(math.floor(y), 0)
-        if r0 >= self.h:
-            return
-        frac = min(max(r0 + 1.0 - y, 0.0), 1.0)
-        self._blend_box((0, self.w, r0, r0 + 1), np.full((1, self.w), frac, dtype=np.float32), colour)
-        if r0 + 1 < self.h:
-            self.img[r0 + 1 :] = self.palette[colour, :3].astype(np.uint8)
-
-    def mask(self, x0: int, y0: int, m: np.ndarray, colour: int, backing: int | None = None) -> None:
-        """Set the pixels where the boolean mask ``m`` (top-left at column x0, row y0) is True; first, if
-        ``backing`` is a colour, wash the mask's box (one pixel larger) with it at 75 % opacity."""
-        if x0 < 0 or y0 < 0:
-            return
-        h = min(m.shape[0], self.h - y0)
-        w = min(m.shape[1], self.w - x0)
-        if h <= 0 or w <= 0:
-            return
-        if backing is not None:
-            box = self._box(x0 - 1.0, x0 + w, y0 - 1.0, y0 + h)
-            if box is not None:
-                c0, c1, r0, r1 = box
-                self._blend_box(box, np.full((r1 - r0, c1 - c0), 0.75, dtype=np.float32), backing)
-        self.img[y0 : y0 + h, x0 : x0 + w][m[:h, :w]] = self.palette[colour, :3].astype(np.uint8)
+_FONTS: dict[int, Any] = {}
 
 
-# ---- tiny 3x5 bitmap font -------------------------------------------------------------------------------------
-# each glyph: five rows of three columns, '#' = on. Lower-case text is drawn in upper case; unknown chars = blank.
-_FONT_ROWS = {
-    "0": ("###", "#.#", "#.#", "#.#", "###"),
-    "1": (".#.", "##.", ".#.", ".#.", "###"),
-    "2": ("###", "..#", "###", "#..", "###"),
-    "3": ("###", "..#", ".##", "..#", "###"),
-    "4": ("#.#", "#.#", "###", "..#", "..#"),
-    "5": ("###", "#..", "###", "..#", "###"),
-    "6": ("###", "#..", "###", "#.#", "###"),
-    "7": ("###", "..#", ".#.", ".#.", ".#."),
-    "8": ("###", "#.#", "###", "#.#", "###"),
-    "9": ("###", "#.#", "###", "..#", "###"),
-    "A": (".#.", "#.#", "###", "#.#", "#.#"),
-    "B": ("##.", "#.#", "##.", "#.#", "##."),
-    "C": (".##", "#..", "#..", "#..", ".##"),
-    "D": ("##.", "#.#", "#.#", "#.#", "##."),
-    "E": ("###", "#..", "##.", "#..", "###"),
-    "F": ("###", "#..", "##.", "#..", "#.."),
-    "G": (".##", "#..", "#.#", "#.#", ".##"),
-    "H": ("#.#", "#.#", "###", "#.#", "#.#"),
-    "I": ("###", ".#.", ".#.", ".#.", "###"),
-    "J": ("..#", "..#", "..#", "#.#", ".#."),
-    "K": ("#.#", "#.#", "##.", "#.#", "#.#"),
-    "L": ("#..", "#..", "#..", "#..", "###"),
-    "M": ("#.#", "###", "###", "#.#", "#.#"),
-    "N": ("##.", "#.#", "#.#", "#.#", "#.#"),
-    "O": (".#.", "#.#", "#.#", "#.#", ".#."),
-    "P": ("##.", "#.#", "##.", "#..", "#.."),
-    "Q": (".#.", "#.#", "#.#", "##.", ".##"),
-    "R": ("##.", "#.#", "##.", "#.#", "#.#"),
-    "S": (".##", "#..", ".#.", "..#", "##."),
-    "T": ("###", ".#.", ".#.", ".#.", ".#."),
-    "U": ("#.#", "#.#", "#.#", "#.#", "###"),
-    "V": ("#.#", "#.#", "#.#", "#.#", ".#."),
-    "W": ("#.#", "#.#", "###", "###", "#.#"),
-    "X": ("#.#", "#.#", ".#.", "#.#", "#.#"),
-    "Y": ("#.#", "#.#", ".#.", ".#.", ".#."),
-    "Z": ("###", "..#", ".#.", "#..", "###"),
-    ".": ("...", "...", "...", "...", ".#."),
-    ",": ("...", "...", "...", ".#.", "#.."),
-    ":": ("...", ".#.", "...", ".#.", "..."),
-    "-": ("...", "...", "###", "...", "..."),
-    "+": ("...", ".#.", "###", ".#.", "..."),
-    "=": ("...", "###", "...", "###", "..."),
-    "/": ("..#", "..#", ".#.", "#..", "#.."),
-    "(": (".#.", "#..", "#..", "#..", ".#."),
-    ")": (".#.", "..#", "..#", "..#", ".#."),
-    "%": ("#.#", "..#", ".#.", "#..", "#.#"),
-    "_": ("...", "...", "...", "...", "###"),
-    "'": (".#.", ".#.", "...", "...", "..."),
-    "!": (".#.", ".#.", ".#.", "...", ".#."),
-    "?": ("##.", "..#", ".#.", "...", ".#."),
-    "<": ("..#", ".#.", "#..", ".#.", "..#"),
-    ">": ("#..", ".#.", "..#", ".#.", "#.."),
-    "[": ("##.", "#..", "#..", "#..", "##."),
-    "]": (".##", "..#", "..#", "..#", ".##"),
-    "*": ("...", "#.#", ".#.", "#.#", "..."),
-    "#": ("#.#", "###", "#.#", "###", "#.#"),
-    " ": ("...", "...", "...", "...", "..."),
-}
-_FONT = {k: np.array([[c == "#" for c in row] for row in rows], dtype=bool) for k, rows in _FONT_ROWS.items()}
-_BLANK = _FONT[" "]
-
-
-def _text_mask(text: str, scale: int) -> np.ndarray:
-    """Boolean mask of ``text`` in the 3x5 font (one column gap between glyphs, two rows between lines)."""
-    lines = text.upper().split("\n")
-    ncol = max(len(ln) for ln in lines)
-    mask = np.zeros((len(lines) * 7 - 2, max(ncol * 4 - 1, 1)), dtype=bool)
-    for i, ln in enumerate(lines):
-        for j, ch in enumerate(ln):
-            mask[i * 7 : i * 7 + 5, j * 4 : j * 4 + 3] = _FONT.get(ch, _BLANK)
-    if scale > 1:
-        mask = mask.repeat(scale, axis=0).repeat(scale, axis=1)
-    return mask
+def _font(size: int) -> Any:
+    """Pillow's default font at ``size`` pixels (its bundled TrueType face; the bitmap one without FreeType)."""
+    if size not in _FONTS:
+        try:
+            _FONTS[size] = ImageFont.load_default(size=size)
+        except (TypeError, OSError):  # Pillow without FreeType: the fixed bitmap font
+            _FONTS[size] = ImageFont.load_default()
+    return _FONTS[size]
 
 
 # ---- muscle geometry (m) ------------------------------------------------------------------------------------------
@@ -504,12 +307,11 @@ def muscle_attachments(stick: np.ndarray) -> np.ndarray:
 
 # ---- the renderer -------------------------------------------------------------------------------------------------
 
-_C_BG, _C_GROUND_FILL, _C_GROUND, _C_TRUNK, _C_RIGHT, _C_LEFT, _C_DOT, _C_TEXT, _C_RAMP0 = range(9)
-_FIXED_COLOURS = (BACKGROUND, GROUND_FILL, GROUND_LINE, TRUNK_COLOUR, RIGHT_LEG, LEFT_LEG, JOINT_DOT, TEXT_COLOUR)
+_RAMP_RGB = [tuple(int(v) for v in c) for c in _RAMP]  # the ramp as Pillow colours
 
 
 class StickFigureRenderer:
-    """Draws gait2de stick output as RGB frames (numpy only); ``show`` displays them in a matplotlib window.
+    """Draws gait2de stick output as RGB frames (Pillow); ``show`` displays them in a matplotlib window.
 
     Args:
         width: frame width (pixels, int, 64..8192).
@@ -537,18 +339,15 @@ class StickFigureRenderer:
         self._cx_view = 0.5 * (x0 + x1)
         # pixel = (ox + x s, oy - y s), with ox depending on the window's x centre
         self._oy = 0.5 * cfg.height + 0.5 * (y0 + y1) * s
-        colours = np.array([*_FIXED_COLOURS, *_RAMP.tolist()], dtype=np.float32)
-        self._r = _Raster(cfg.width, cfg.height, colours)
-        base = np.empty((cfg.height, cfg.width, 3), dtype=np.uint8)
-        base[...] = np.asarray(BACKGROUND, dtype=np.uint8)
-        self._r.target(base)
-        self._r.below(self._oy, _C_GROUND_FILL)  # the ground band (y < 0)
+        k = SUPERSAMPLE
+        base = Image.new("RGB", (cfg.width * k, cfg.height * k), BACKGROUND)
+        ImageDraw.Draw(base).rectangle((0, self._oy * k, cfg.width * k, cfg.height * k), fill=GROUND_FILL)  # y < 0
         self._base = base  # background without the ground line and ticks (they scroll when following)
-        self._static: np.ndarray | None = None
+        self._static: Image.Image | None = None
         if not cfg.follow:
-            self._static = base.copy()
-            self._r.target(self._static)
-            self._draw_ground(self._ox(self._cx_view))
+            c = _Canvas(cfg.width, cfg.height, base)
+            self._draw_ground(c, self._ox(self._cx_view))
+            self._static = c.img
         self._fig: Any = None  # the 'human' window (matplotlib figure), image artist and pyplot module
         self._im: Any = None
         self._plt: Any = None
@@ -575,16 +374,16 @@ class StickFigureRenderer:
     def _px(self, metres: float) -> float:
         return max(metres * self._s, MIN_RADIUS_PX)
 
-    def _draw_ground(self, ox: float) -> None:
+    def _draw_ground(self, c: _Canvas, ox: float) -> None:
         s, w, oy = self._s, self.config.width, self._oy
-        self._r.capsule(-2.0, oy, w + 2.0, oy, self._px(GROUND_RADIUS), _C_GROUND)
+        c.capsule(-2.0, oy, w + 2.0, oy, self._px(GROUND_RADIUS), GROUND_LINE)
         k0 = math.floor(-ox / s / GROUND_TICK_SPACING) - 1
         k1 = math.ceil((w - ox) / s / GROUND_TICK_SPACING) + 1
         ty = oy + GROUND_TICK_LENGTH * s
         for k in range(k0, k1 + 1):
             x = ox + k * GROUND_TICK_SPACING * s
             if -5.0 < x < w + 5.0:
-                self._r.capsule(x, oy, x, ty, self._px(0.6 * GROUND_RADIUS), _C_GROUND)
+                c.capsule(x, oy, x, ty, self._px(0.6 * GROUND_RADIUS), GROUND_LINE)
 
     def render(self, stick: np.ndarray, activations: np.ndarray, *, text: str | None = None) -> np.ndarray:
         """One frame.
@@ -594,9 +393,8 @@ class StickFigureRenderer:
                 model's stick output, ``layout.STICK_NAMES`` order, as x0, y0, x1, y1, ...). Must be finite.
             activations: (16,) muscle activations (normalised) in ``layout.MUSCLE_NAMES`` order; clipped to
                 [0, 1] for drawing. Must be finite.
-            text: optional overlay at the top left in a tiny built-in 3x5 pixel font scaled to the frame (digits,
-                A-Z, common punctuation; lower case is shown as upper case, other characters as blanks; ``\\n``
-                starts a new line).
+            text: optional overlay at the top left, on a background-coloured box, in Pillow's default font scaled to
+                the frame (``\\n`` starts a new line; clipped at the frame's edge).
 
         Returns:
             A new (height, width, 3) uint8 RGB array.
@@ -619,17 +417,16 @@ class StickFigureRenderer:
             raise ValueError(f"text: expected a str or None, got {type(text).__name__}")
         act = np.clip(act, 0.0, 1.0)
 
-        s, oy, R = self._s, self._oy, self._r
-        if self.config.follow:
+        s, oy = self._s, self._oy
+        cfg = self.config
+        if cfg.follow:
             ox = self._ox(float(p[2]) + self._cx_view)
-            img = self._base.copy()
-            R.target(img)
-            self._draw_ground(ox)
+            R = _Canvas(cfg.width, cfg.height, self._base)
+            self._draw_ground(R, ox)
         else:
             ox = self._ox(self._cx_view)
             assert self._static is not None
-            img = self._static.copy()
-            R.target(img)
+            R = _Canvas(cfg.width, cfg.height, self._static)
 
         pts = p.reshape(10, 2)
         pix = np.empty((10, 2))
@@ -642,27 +439,27 @@ class StickFigureRenderer:
         mus_pix[..., 0] = ox + mus[..., 0] * s
         mus_pix[..., 1] = oy - mus[..., 1] * s
         M = mus_pix.tolist()
-        levels = np.rint(act * (_RAMP_LEVELS - 1)).astype(np.intp) + _C_RAMP0
+        levels = np.rint(act * (_RAMP_LEVELS - 1)).astype(np.intp)
         radii = np.maximum((MUSCLE_RADIUS[0] + (MUSCLE_RADIUS[1] - MUSCLE_RADIUS[0]) * act) * s, MIN_RADIUS_PX)
         rl, rdot = self._px(LIMB_RADIUS), self._px(JOINT_DOT_RADIUS)
 
-        def leg(i0: int, colour: int) -> None:
+        def leg(i0: int, colour: tuple) -> None:
             (kx, ky), (ax, ay) = P[i0], P[i0 + 1]
-            R.triangle(pix[i0 + 1 : i0 + 4], colour)  # ankle, heel, toe
+            R.polygon(pix[i0 + 1 : i0 + 4], colour)  # ankle, heel, toe
             R.capsule(hx, hy, kx, ky, rl, colour)
             R.capsule(kx, ky, ax, ay, rl, colour)
 
         def muscles(m0: int, alpha: float) -> None:
             for k in sorted(range(m0, m0 + 8), key=lambda i: act[i]):  # stable: most active drawn last (on top)
                 (x0, y0), (x1, y1) = M[k]
-                R.line(x0, y0, x1, y1, float(radii[k]), int(levels[k]), alpha)
+                R.line(x0, y0, x1, y1, float(radii[k]), _RAMP_RGB[int(levels[k])], alpha)
 
         def dots(i0: int) -> None:
             for x, y in P[i0 : i0 + 2]:  # knee, ankle
-                R.disc(x, y, rdot, _C_DOT)
+                R.disc(x, y, rdot, JOINT_DOT)
 
         # back to front: left leg, trunk and head, right leg
-        leg(6, _C_LEFT)
+        leg(6, LEFT_LEG)
         muscles(8, LEFT_MUSCLE_ALPHA)
         dots(6)
         cm = pts[0]
@@ -673,19 +470,19 @@ class StickFigureRenderer:
         top = hip + TRUNK_EXTENT * axis
         head = top + (HEAD_GAP + HEAD_RADIUS) * u
         tx, ty = ox + top[0] * s, oy - top[1] * s
-        R.capsule(hx, hy, tx, ty, self._px(TRUNK_RADIUS), _C_TRUNK)
-        R.disc(ox + head[0] * s, oy - head[1] * s, self._px(HEAD_RADIUS), _C_TRUNK)
-        leg(2, _C_RIGHT)
+        R.capsule(hx, hy, tx, ty, self._px(TRUNK_RADIUS), TRUNK_COLOUR)
+        R.disc(ox + head[0] * s, oy - head[1] * s, self._px(HEAD_RADIUS), TRUNK_COLOUR)
+        leg(2, RIGHT_LEG)
         muscles(0, 1.0)
         dots(2)
-        R.disc(hx, hy, self._px(HIP_RADIUS), _C_TRUNK)
-        R.disc(hx, hy, self._px(1.3 * JOINT_DOT_RADIUS), _C_DOT)
+        R.disc(hx, hy, self._px(HIP_RADIUS), TRUNK_COLOUR)
+        R.disc(hx, hy, self._px(1.3 * JOINT_DOT_RADIUS), JOINT_DOT)
 
         if text:
-            scale = max(1, min(self.config.width, self.config.height) // 160)
-            margin = 2 * scale + 2
-            R.mask(margin, margin, _text_mask(text, scale), _C_TEXT, backing=_C_BG)
-        return img
+            size = max(8, min(cfg.width, cfg.height) // 32)
+            margin = size // 3 + 2
+            R.text(margin, margin, text, size, TEXT_COLOUR, BACKGROUND)
+        return R.frame()
 
     # -- 'human' mode
     def show(self, frame: np.ndarray) -> None:

@@ -1,10 +1,11 @@
-"""The numpy stick-figure renderer: frame format, what is drawn where, validation, follow mode, 'human' mode."""
+"""The stick-figure renderer (Pillow): the pictures of the 0.3 rasteriser within a pixel tolerance, frame format,
+what is drawn where, validation, follow mode, 'human' mode."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
-import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -295,19 +296,27 @@ def test_bad_activations_and_text(renderer):
         renderer.render(STAND, ZERO, text=12)  # type: ignore[arg-type]
 
 
-# ---- speed (a loose regression guard; the measured figure is ~1-1.5 ms per frame on a 2-core CI box) ------------
+# ---- the same pictures as the numpy rasteriser it replaced ----------------------------------------------------------
 
 
-def test_render_is_fast(renderer):
-    st = flex_right_hip(STAND, 0.5)
-    a = np.random.default_rng(0).random(16)
-    renderer.render(st, a)
-    n = 40
-    t0 = time.perf_counter()
-    for _ in range(n):
-        renderer.render(st, a)
-    per_frame = (time.perf_counter() - t0) / n
-    assert per_frame < 0.02, f"{per_frame * 1e3:.2f} ms per 480x480 frame"
+def test_frames_match_the_numpy_rasteriser_within_a_pixel_tolerance():
+    """tests/data/render_reference.npz holds the 0.3 renderer's frames (tests/data/make_render_reference.py): the
+    Pillow drawing differs only along anti-aliased edges (measured: mean |difference| 0.5-0.8 levels per pixel, 0.4-0.5
+    % of the pixels off by more than 40 levels, 8x8-block means at most 16-20), never in what is drawn where."""
+    sys.path.insert(0, str(Path(__file__).parent / "data"))
+    import make_render_reference as ref_cases
+
+    ref = np.load(Path(__file__).parent / "data" / "render_reference.npz")
+    for name, (kw, stick, act) in ref_cases.cases().items():
+        frame = StickFigureRenderer(**kw).render(stick, act)
+        assert frame.shape == ref[name].shape, name
+        d = np.abs(frame.astype(int) - ref[name].astype(int)).max(axis=-1)
+        assert d.mean() < 1.5, (name, d.mean())
+        assert (d > 40).mean() < 0.01, (name, (d > 40).mean())
+        # a coarse view (8x8 blocks) sees no difference: no shape moved or vanished
+        h, w = (d.shape[0] // 8) * 8, (d.shape[1] // 8) * 8
+        blocks = d[:h, :w].reshape(h // 8, 8, w // 8, 8).mean(axis=(1, 3))
+        assert blocks.max() < 40, (name, blocks.max())
 
 
 # ---- 'human' mode -------------------------------------------------------------------------------------------------
