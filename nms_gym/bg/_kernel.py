@@ -150,6 +150,42 @@ def _pulses_in(stim: np.ndarray, e: int, t0: float, dt: float, freq: float, phas
     return count
 
 
+@nb.njit(cache=True, inline="always")
+def _stimulate(p: np.ndarray, dbs: np.ndarray, stim: np.ndarray, e: int, n: int, dt: float,
+               blank_steps: int) -> tuple[float, float]:  # fmt: skip
+    """One step of environment ``e``'s stimulation from absolute step ``n``: the locked axons' synapses recover and
+    the block drive decays, then each pulse in the step transmits the available resource (and uses the fraction U of
+    it), adds its charge to the block drive and opens the electrode's blanking window. Returns the pulse-evoked
+    volley rate over the step (spikes/s) and the stimulus-locked fraction of the STN output."""
+    t0 = (n - dbs[2, e]) * dt  # since the environment's pulse-clock origin
+    x = 1.0 - (1.0 - stim[S_SYN, e]) * p[P_SYN_DECAY, e]
+    z = stim[S_BLOCK, e] * p[P_BLK_DECAY, e]
+    drive = 0.0
+    if dbs[0, e] > 0.0:
+        pulses = _pulses_in(stim, e, t0, dt, dbs[1, e], dbs[3, e], dbs[4, e], dbs[5, e])
+        for _ in range(pulses):
+            drive += x
+            x -= p[P_SYN_U, e] * x
+        z += pulses * dbs[6, e]
+        if pulses > 0:
+            stim[S_BLANK, e] = blank_steps
+    stim[S_SYN, e] = x
+    stim[S_BLOCK, e] = z
+    h = (z / p[P_BLK_HALF, e]) ** p[P_BLK_HILL, e]
+    return drive / dt, dbs[0, e] * h / (1.0 + h)
+
+
+@nb.njit(cache=True, inline="always")
+def _electrode_sample(stim: np.ndarray, e: int, v: float) -> float:
+    """The electrode's sample of the STN signal ``v``: held at its last clean value inside a blanking window (the
+    stimulation artefact's), which it counts down."""
+    if stim[S_BLANK, e] > 0.0:
+        stim[S_BLANK, e] -= 1.0
+        return stim[S_HELD, e]
+    stim[S_HELD, e] = v
+    return v
+
+
 @nb.njit(cache=True)
 def advance(
     p: np.ndarray,
@@ -242,25 +278,7 @@ def advance(
             sbar_i[e] *= inv2n
         if use_dbs:
             for e in range(n_envs):
-                t0 = (n - dbs[2, e]) * dt  # since the environment's pulse-clock origin
-                # the activated axons' synapses recover towards full strength, the block drive decays; then each
-                # pulse in the step uses U of the resource and adds its charge to the block drive
-                x = 1.0 - (1.0 - stim[S_SYN, e]) * p[P_SYN_DECAY, e]
-                z = stim[S_BLOCK, e] * p[P_BLK_DECAY, e]
-                drive = 0.0
-                if dbs[0, e] > 0.0:
-                    pulses = _pulses_in(stim, e, t0, dt, dbs[1, e], dbs[3, e], dbs[4, e], dbs[5, e])
-                    for _ in range(pulses):
-                        drive += x
-                        x -= p[P_SYN_U, e] * x
-                    z += pulses * dbs[6, e]
-                    if pulses > 0:
-                        stim[S_BLANK, e] = blank_steps
-                stim[S_SYN, e] = x
-                stim[S_BLOCK, e] = z
-                volley[e] = drive / dt
-                h = (z / p[P_BLK_HALF, e]) ** p[P_BLK_HILL, e]
-                frac[e] = dbs[0, e] * h / (1.0 + h)
+                volley[e], frac[e] = _stimulate(p, dbs, stim, e, n, dt, blank_steps)
         for c in range(n_ch):
             for e in range(n_envs):
                 cx = cortex[kc, c, e] + eta[c, e]
@@ -304,13 +322,7 @@ def advance(
                 v = 0.0
                 for c in range(n_ch):
                     v += soma[c, e]
-                v /= n_ch
-                if stim[S_BLANK, e] > 0.0:  # the artefact's window: the amplifier holds its last clean sample
-                    v = stim[S_HELD, e]
-                    stim[S_BLANK, e] -= 1.0
-                else:
-                    stim[S_HELD, e] = v
-                y = _band_step(band, band_zi, e, v)
+                y = _band_step(band, band_zi, e, _electrode_sample(stim, e, v / n_ch))
                 sense[k, e] = y
                 band_power[e] += band_alpha * (y * y - band_power[e])
             for c in range(n_ch):
