@@ -200,3 +200,101 @@ def to_dict(obj: Any) -> Any:
     if isinstance(obj, dict):
         return {k: to_dict(v) for k, v in obj.items()}
     return obj
+
+
+BASE_KEY = "base"
+"""The key by which a TOML file derives from a sibling file: ``base = "hip_swing.toml"`` takes every value of that
+file (recursively) and the file states only what differs."""
+
+
+def read_derived_toml(path: str | Path) -> dict[str, Any]:
+    """:func:`read_toml` with derivation: a top-level ``base = "<sibling file>"`` is replaced by that file's values,
+    which this file's own keys override (tables merged key by key; a chain of bases is followed; a cycle is an
+    error naming the files)."""
+    chain: list[Path] = []
+    data: dict[str, Any] = {}
+    p = Path(path)
+    layers = []
+    while True:
+        if p.resolve() in chain:
+            raise ConfigError(f"{p.name}: '{BASE_KEY}' derives in a cycle: {' -> '.join(c.name for c in chain)}")
+        chain.append(p.resolve())
+        layer = read_toml(p)
+        base = layer.pop(BASE_KEY, None)
+        layers.append(layer)
+        if base is None:
+            break
+        if not isinstance(base, str) or Path(base).name != base or not base.endswith(".toml"):
+            raise ConfigError(f"{p.name}: '{BASE_KEY}' must name a sibling .toml file, got {base!r}")
+        p = p.parent / base
+    for layer in reversed(layers):
+        data = _merge(data, layer)
+    return data
+
+
+def _merge(base: dict[str, Any], top: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in top.items():
+        out[k] = _merge(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), dict) else v
+    return out
+
+
+class TomlParams:
+    """The base of every TOML-backed parameter dataclass: one way to load, default and change them.
+
+    A subclass (a frozen dataclass) names its packaged file in ``_toml = ("package", "file.toml")`` and, when its
+    values are one table of that file, the table in ``_table``. Then:
+
+    * ``from_toml(path, table=None)`` parses a file strictly (unknown keys are errors naming the key; a ``base``
+      key derives the file from a sibling, :func:`read_derived_toml`);
+    * ``default()`` is the packaged file's (parsed once, cached);
+    * ``replace(**changes)`` is a validated copy with fields changed (dotted keys reach nested tables; an unknown
+      field is an error naming it; the dataclass's own checks run again).
+    """
+
+    _toml: typing.ClassVar[tuple[str, str]]
+    _table: typing.ClassVar[str | None] = None
+
+    @classmethod
+    def from_toml(cls: type[T], path: str | Path, table: str | None = None) -> T:
+        """Load ``path`` (its ``table``, default the class's) strictly into the class."""
+        data = read_derived_toml(path)
+        table = table if table is not None else cls._table  # type: ignore[attr-defined]
+        where = Path(path).name
+        if table is not None:
+            if table not in data:
+                raise ConfigError(f"{where}: missing table [{table}]")
+            data, where = data[table], f"{where}[{table}]"
+        return from_mapping(cls, data, where=where)
+
+    @classmethod
+    def default(cls: type[T]) -> T:
+        """The packaged defaults (``_toml``), parsed once."""
+        return _packaged(cls)  # type: ignore[arg-type]
+
+    @classmethod
+    def packaged_file(cls, name: str | None = None) -> Path:
+        """The path of a packaged file of the class's package (default: its own ``_toml`` file)."""
+        from importlib import resources
+
+        package, file = cls._toml
+        return Path(str(resources.files(package) / (file if name is None else name)))
+
+    def replace(self: T, **changes: Any) -> T:
+        """A validated copy with some fields changed (``dotted.keys`` for nested tables); an unknown field is a
+        :class:`ConfigError` naming it and the valid ones."""
+        owner = type(self).__name__
+        names = {f.name for f in dataclasses.fields(self)}  # type: ignore[arg-type]
+        unknown = sorted(k for k in changes if k.split(".", 1)[0] not in names)
+        if unknown:
+            raise ConfigError(f"{owner}: unknown field(s) {unknown}; valid fields are {sorted(names)}")
+        return override(self, changes, where=owner)
+
+
+_PACKAGED: dict[type, Any] = {}
+
+
+def _packaged(cls: type) -> Any:
+    if cls not in _PACKAGED:
+        _PACKAGED[cls] = cls.from_toml(cls.packaged_file())
+    return _PACKAGED[cls]

@@ -212,7 +212,7 @@ class Engine:
         task_cls: type[Task] = TASKS[cfg.task]
         params = task_cls.default_params()
         if cfg.task_params:
-            params = params.updated(dict(cfg.task_params))
+            params = params.replace(**dict(cfg.task_params))
         loop_cfg = task_cls.loop_config(params)
         if cfg.substep is not None:
             loop_cfg = dataclasses.replace(loop_cfg, substep=float(cfg.substep))

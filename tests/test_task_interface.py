@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from numba.experimental import structref
 
-from nms_gym._config import override
+from nms_gym._config import TomlParams
 from nms_gym._structs import KernelStruct, StructType, declare_struct
 from nms_gym.body import layout
 from nms_gym.envs import NmsEnv, NmsVectorEnv
@@ -35,7 +35,7 @@ from nms_gym.tasks import (
 
 
 @dataclass(frozen=True)
-class HoldParams:
+class HoldParams(TomlParams):
     target_rad: float = 0.3  # hip angle to hold (rad)
     tolerance_rad: float = 0.35  # |hip - target| beyond this ends the episode ("hip_out_of_range")
     w_error: float = 1.0
@@ -43,11 +43,8 @@ class HoldParams:
     command_mode: str = "shared"
 
     @classmethod
-    def default(cls) -> HoldParams:
+    def default(cls) -> HoldParams:  # no packaged file: the dataclass defaults
         return cls()
-
-    def updated(self, changes: dict) -> HoldParams:
-        return override(self, changes, where="task")
 
 
 @structref.register

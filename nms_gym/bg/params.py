@@ -16,13 +16,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
-from typing import Any, Literal, Self
+from typing import Any, Literal
 
 import numpy as np
 
-from nms_gym._config import ConfigError, from_mapping, read_toml
+from nms_gym._config import ConfigError, TomlParams
 from nms_gym.bg import _kernel as K
 
 __all__ = ["DBS", "DEFAULT_TOML", "NUCLEI", "BGParams", "MLRMapParams"]
@@ -51,19 +50,6 @@ def _number(owner: str, name: str, value: Any) -> float:
     return value
 
 
-@lru_cache(maxsize=1)
-def _default_tables() -> dict[str, Any]:
-    return read_toml(DEFAULT_TOML)
-
-
-def _load_table(cls: type, path: str | Path | None, table: str) -> Any:
-    data = _default_tables() if path is None else read_toml(path)
-    path = Path(DEFAULT_TOML if path is None else path)
-    if table not in data:
-        raise ConfigError(f"{path.name}: missing table [{table}]")
-    return from_mapping(cls, data[table], where=f"{path.name}[{table}]")
-
-
 def _lerp(healthy: float, depleted: float, dopamine: float) -> float:
     """A dopamine-dependent value: ``depleted + (healthy - depleted) * dopamine``."""
     return depleted + (healthy - depleted) * dopamine
@@ -79,7 +65,7 @@ def _sigmoid(u: float, m: float, b: float) -> float:
 
 
 @dataclass(frozen=True)
-class BGParams:
+class BGParams(TomlParams):
     """Constants of the basal-ganglia–thalamic rate circuit (striatum D1/D2, STN, GPe, GPi/SNr, thalamus).
 
     Per action channel i, every population X has an activation u_X (in spikes/s of weighted input) and a rate
@@ -109,6 +95,9 @@ class BGParams:
     See the TOML file for each value's unit and source; the stimulation model (pulse-driven block) is that of
     :class:`DBS`.
     """
+
+    _toml = ("nms_gym.bg", "bg.toml")
+    _table = "bg"
 
     dopamine: float = 1.0
     n_channels: int = 2
@@ -324,19 +313,6 @@ class BGParams:
         p[K.P_W_MOVE_D2] = self.w_move_D2
         return p
 
-    @classmethod
-    def from_toml(cls, path: str | Path, table: str = "bg") -> Self:
-        """Load the parameters strictly from ``table`` of the TOML file ``path`` (unknown keys are errors)."""
-        return _load_table(cls, path, table)
-
-    @classmethod
-    def default(cls) -> Self:
-        """The package defaults, read from ``nms_gym/bg/bg.toml`` (``[bg]``)."""
-        return _load_table(cls, None, "bg")
-
-    def replace(self, **changes: Any) -> Self:
-        """Return a validated copy with some fields changed (``dataclasses.replace``)."""
-        return dataclasses.replace(self, **changes)
 
 
 @dataclass(frozen=True)
@@ -418,13 +394,16 @@ class DBS:
 
 
 @dataclass(frozen=True)
-class MLRMapParams:
+class MLRMapParams(TomlParams):
     """Constants of the GPi → MLR map (:func:`nms_gym.bg.mlr_command_from_gpi`); defaults equal ``[mlr_map]``.
 
     ``command = clip(neutral + gain · g, ranges)``, ``g = (GPi + pattern_gain · A_β − gpi_ref) / gpi_scale``, for the
     four values ``[i_inj, sigma_s, alpha_MLR, theta_MLR]``; ``A_β = √(2 P_β)`` is the amplitude of the GPi's beta
     pattern (``P_β`` its online beta power).
     """
+
+    _toml = ("nms_gym.bg", "bg.toml")
+    _table = "mlr_map"
 
     gpi_ref: float = 74.0
     gpi_scale: float = 108.0
@@ -487,12 +466,3 @@ class MLRMapParams:
         """Upper ends of the four action ranges (float64, shape (4,))."""
         return np.array([self.i_inj_max, self.sigma_s_max, self.alpha_MLR_max, self.theta_MLR_max])
 
-    @classmethod
-    def from_toml(cls, path: str | Path, table: str = "mlr_map") -> Self:
-        """Load the map's constants strictly from ``table`` of the TOML file ``path``."""
-        return _load_table(cls, path, table)
-
-    @classmethod
-    def default(cls) -> Self:
-        """The package defaults, read from ``nms_gym/bg/bg.toml`` (``[mlr_map]``)."""
-        return _load_table(cls, None, "mlr_map")

@@ -34,17 +34,14 @@ batch axis from Python. The aid acts on a free trunk only (a held trunk's trunk 
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from dataclasses import dataclass
-from importlib import resources
-from pathlib import Path
 from typing import NamedTuple
 
 import numba as nb
 import numpy as np
 
-from .._config import ConfigError, from_mapping, read_toml
+from .._config import ConfigError, TomlParams
 from . import layout
 from .params import Gait2deParams
 
@@ -56,13 +53,15 @@ NAID = 10
 
 
 @dataclass(frozen=True)
-class AidParams:
+class AidParams(TomlParams):
     """The equilibrium aid's parameters (module docstring for the equations; units and reasons in ``aid.toml``).
 
     ``AidParams.default()`` is the packaged full aid (level 1: pitch stabiliser and harness spring, no constant
     support, no guidance); ``p.at(0.3)`` the same aid at level 0.3. Bad values raise :class:`ConfigError` (a
     ``ValueError``) naming the field.
     """
+
+    _toml = ("nms_gym.body", "aid.toml")
 
     aid: float  # -, level in [0, 1]
     pitch_stiffness: float  # N m/rad
@@ -91,33 +90,13 @@ class AidParams:
             if v < 0.0:
                 raise ConfigError(f"AidParams.{name}: must be >= 0, got {v!r}")
 
-    @classmethod
-    def from_toml(cls, path: str | Path) -> AidParams:
-        """Load an aid file with the layout of the packaged ``aid.toml`` (strict: unknown keys are errors)."""
-        return from_mapping(cls, read_toml(path), where=Path(path).name)
-
-    @classmethod
-    def default(cls) -> AidParams:
-        """The packaged full aid (``nms_gym/body/aid.toml``)."""
-        return _default_aid()
 
     def at(self, level: float) -> AidParams:
         """The same aid at another level (in [0, 1])."""
         return self.replace(aid=level)
 
-    def replace(self, **changes: float) -> AidParams:
-        """A copy with fields changed (validated; an unknown field raises ``ConfigError`` naming it)."""
-        names = {f.name for f in dataclasses.fields(self)}
-        unknown = sorted(set(changes) - names)
-        if unknown:
-            raise ConfigError(f"AidParams: unknown field(s) {unknown}; valid fields are {sorted(names)}")
-        return dataclasses.replace(self, **changes)
 
 
-@functools.cache
-def _default_aid() -> AidParams:
-    with resources.as_file(resources.files("nms_gym.body") / "aid.toml") as path:
-        return AidParams.from_toml(path)
 
 
 def pack_aid(aid: AidParams, body: Gait2deParams | None = None) -> np.ndarray:

@@ -21,13 +21,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 from typing import Any, Self
 
 import numpy as np
 
-from nms_gym._config import ConfigError, from_mapping, read_toml
+from nms_gym._config import ConfigError, TomlParams
 
 __all__ = [
     "C_ALPHA_MLR",
@@ -136,22 +135,8 @@ def _check_number(owner: str, name: str, value: Any) -> float:
     return value
 
 
-@lru_cache(maxsize=1)
-def _default_tables() -> dict[str, Any]:
-    return read_toml(DEFAULT_TOML)
-
-
-def _load_table(cls: type, path: str | Path | None, table: str) -> Any:
-    """Parse ``table`` of ``path`` (the package file when None, read once and cached) strictly into ``cls``."""
-    data = _default_tables() if path is None else read_toml(path)
-    path = Path(DEFAULT_TOML if path is None else path)
-    if table not in data:
-        raise ConfigError(f"{path.name}: missing table [{table}]")
-    return from_mapping(cls, data[table], where=f"{path.name}[{table}]")
-
-
 @dataclass(frozen=True)
-class CPGParams:
+class CPGParams(TomlParams):
     """Constants of one joint's CPG: two Rowat–Selverston half-centres (F = flexor, E = extensor) and their layers.
 
     Equations (σ(x) = 1/(1 + e^(−x)); X stands for F or E; i_X is the total current injected into X)::
@@ -200,6 +185,9 @@ class CPGParams:
         sn_alpha_E: slope of SN_E (rad⁻¹); < 0 so that SN_E rises as φ decreases towards the extension limit.
         sn_theta_E: extension limit, centre of SN_E (rad).
     """
+
+    _toml = ("nms_gym.neural", "cpg.toml")
+    _table = "cpg"
 
     tau_m: float = 0.1
     tau_s_over_tau_m: float = 20.0
@@ -282,19 +270,6 @@ class CPGParams:
         p[P_THETA_MLR_GAIN] = self.theta_mlr_gain
         return p
 
-    @classmethod
-    def from_toml(cls, path: str | Path, table: str = "cpg") -> Self:
-        """Load the parameters strictly from ``table`` of the TOML file ``path`` (unknown keys are errors)."""
-        return _load_table(cls, path, table)
-
-    @classmethod
-    def default(cls) -> Self:
-        """The package defaults, read from ``nms_gym/neural/cpg.toml`` (``[cpg]``)."""
-        return _load_table(cls, None, "cpg")
-
-    def replace(self, **changes: Any) -> Self:
-        """Return a validated copy with some fields changed (``dataclasses.replace``)."""
-        return dataclasses.replace(self, **changes)
 
 
 _StepTable = tuple[tuple[float, float], ...]
@@ -327,7 +302,7 @@ def _step_value(base: float, steps: _StepTable, t: float) -> float:
 
 
 @dataclass(frozen=True)
-class MLRCommand:
+class MLRCommand(TomlParams):
     """The descending command from the upper controller (MLR / basal ganglia) to one CPG.
 
     ``i_inj(t) = i0(t) + i_amplitude · sin(2π · i_frequency · t + i_phase)`` goes +i_inj to the flexor and −i_inj to the
@@ -351,6 +326,9 @@ class MLRCommand:
         alpha_MLR_steps: ((time s, α_MLR), ...) steps of α_MLR; every value ≥ 0.
         theta_MLR_steps: ((time s, θ_MLR), ...) steps of θ_MLR.
     """
+
+    _toml = ("nms_gym.neural", "cpg.toml")
+    _table = "mlr"
 
     i0: float = 0.0
     i_amplitude: float = 0.0
@@ -424,16 +402,3 @@ class MLRCommand:
         changes.setdefault("sigma_s", params.sigma_s)
         return cls(**changes)
 
-    @classmethod
-    def from_toml(cls, path: str | Path, table: str = "mlr") -> Self:
-        """Load the command strictly from ``table`` of the TOML file ``path`` (unknown keys are errors)."""
-        return _load_table(cls, path, table)
-
-    @classmethod
-    def default(cls) -> Self:
-        """The package defaults, read from ``nms_gym/neural/cpg.toml`` (``[mlr]``)."""
-        return _load_table(cls, None, "mlr")
-
-    def replace(self, **changes: Any) -> Self:
-        """Return a validated copy with some fields changed (``dataclasses.replace``)."""
-        return dataclasses.replace(self, **changes)

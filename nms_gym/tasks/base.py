@@ -306,9 +306,9 @@ class Task(abc.ABC):
 
     Class attributes:
         name: registry name (``nms_gym.tasks.TASKS``).
-        Params: the frozen parameter dataclass; ``params.updated(dict)`` returns a validated copy (unknown keys are
-            errors naming the key). :meth:`default_params` gives the task's defaults (by default
-            ``Params.default()``, which reads the TOML beside the module).
+        Params: the frozen parameter dataclass (a :class:`~nms_gym._config.TomlParams`): ``params.replace(**changes)``
+            returns a validated copy (unknown keys are errors naming the key). :meth:`default_params` gives the
+            task's defaults (by default ``Params.default()``, its packaged TOML).
         observations: the observation table.
         reward_terms: the reward terms' names (also their ``info`` keys), in summation order.
         terminations: the task's own termination reasons (``info["termination"]`` names them).

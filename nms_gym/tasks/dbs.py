@@ -30,18 +30,15 @@ clinical metrics (:mod:`nms_gym.metrics`).
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
 import numba as nb
 import numpy as np
 from numba.experimental import structref
 
-from .._config import ConfigError, from_mapping, override, read_toml
+from .._config import ConfigError, TomlParams
 from .._structs import KernelStruct, StructType, declare_struct
 from ..body import layout
 from ..loop import LoopConfig, LoopState
@@ -63,8 +60,10 @@ FALLBACK_PERIOD_S = 1.154
 
 
 @dataclass(frozen=True)
-class DBSParams:
+class DBSParams(TomlParams):
     """DBS task parameters (packaged defaults in ``nms_gym/tasks/dbs.toml``)."""
+
+    _toml = ("nms_gym.tasks", "dbs.toml")
 
     network: str  # packaged network file of nms_gym/loop
     dopamine: float  # 1, the circuit's dopamine level (env kwarg ``dopamine`` overrides it)
@@ -91,25 +90,8 @@ class DBSParams:
         if self.initial_noise > MAX_INITIAL_NOISE_RAD:
             raise ConfigError(f"initial_noise: at most {MAX_INITIAL_NOISE_RAD} rad, got {self.initial_noise}")
 
-    @classmethod
-    def from_toml(cls, path: str | Path) -> DBSParams:
-        """Load a task file strictly."""
-        return from_mapping(cls, read_toml(path), where=Path(path).name)
-
-    @classmethod
-    def default(cls) -> DBSParams:
-        """The packaged default task."""
-        return _default_params()
-
-    def updated(self, changes: dict) -> DBSParams:
-        """A validated copy with some fields changed (unknown fields are errors naming them)."""
-        return override(self, changes, where="task")
 
 
-@functools.cache
-def _default_params() -> DBSParams:
-    with resources.as_file(resources.files("nms_gym.tasks") / "dbs.toml") as p:
-        return DBSParams.from_toml(p)
 
 
 N_LFP = 26

@@ -32,15 +32,13 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
 import numba as nb
 import numpy as np
 from numba.experimental import structref
 
-from .._config import ConfigError, from_mapping, override, read_toml
+from .._config import ConfigError, TomlParams
 from .._structs import KernelStruct, StructType, declare_struct
 from ..body import layout
 from ..loop import LoopConfig, LoopState
@@ -64,8 +62,11 @@ TRACE_CHUNK = 1024
 
 
 @dataclass(frozen=True)
-class HipSwingParams:
-    """Swing-tracking task parameters (packaged defaults in ``nms_gym/tasks/hip_swing.toml``)."""
+class HipSwingParams(TomlParams):
+    """Swing-tracking task parameters (packaged defaults in ``nms_gym/tasks/hip_swing.toml``, the task of
+    ``nms_gym/HipSwing-v0``; ``hip_swing_v1.toml`` derives from it)."""
+
+    _toml = ("nms_gym.tasks", "hip_swing.toml")
 
     network: str  # packaged network file of nms_gym/loop (without .toml)
     period_range: tuple[float, float]  # s, target swing period P* drawn uniformly
@@ -100,25 +101,11 @@ class HipSwingParams:
             )
 
     @classmethod
-    def from_toml(cls, path: str | Path) -> HipSwingParams:
-        """Load a task file strictly."""
-        return from_mapping(cls, read_toml(path), where=Path(path).name)
-
-    @classmethod
-    def default(cls) -> HipSwingParams:
-        """The packaged default task of ``nms_gym/HipSwing-v0`` (``tasks/hip_swing.toml``)."""
-        return cls.packaged("hip_swing")
-
-    @classmethod
     def packaged(cls, name: str) -> HipSwingParams:
         """A task file of the package, ``nms_gym/tasks/<name>.toml`` (``"hip_swing"`` or ``"hip_swing_v1"``)."""
         if name not in PACKAGED_TASK_FILES:
             raise ConfigError(f"task file: unknown {name!r}; valid are {list(PACKAGED_TASK_FILES)}")
         return _packaged_params(name)
-
-    def updated(self, changes: dict) -> HipSwingParams:
-        """A validated copy with some fields changed (unknown fields are errors naming them)."""
-        return override(self, changes, where="task")
 
 
 PACKAGED_TASK_FILES = ("hip_swing", "hip_swing_v1")
@@ -127,8 +114,7 @@ PACKAGED_TASK_FILES = ("hip_swing", "hip_swing_v1")
 
 @functools.cache
 def _packaged_params(name: str) -> HipSwingParams:
-    with resources.as_file(resources.files("nms_gym.tasks") / f"{name}.toml") as p:
-        return HipSwingParams.from_toml(p)
+    return HipSwingParams.from_toml(HipSwingParams.packaged_file(f"{name}.toml"))
 
 
 OBSERVATIONS: tuple[ObsEntry, ...] = (

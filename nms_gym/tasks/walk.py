@@ -43,18 +43,15 @@ impulse per second and the RMS of its pitch moment; and the muscles' mean square
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from dataclasses import dataclass
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
 import numba as nb
 import numpy as np
 from numba.experimental import structref
 
-from .._config import ConfigError, from_mapping, override, read_toml
+from .._config import ConfigError, TomlParams
 from .._structs import KernelStruct, StructType, declare_struct
 from ..body import layout
 from ..body.aid import aid_trunk_loads, pack_aid
@@ -94,8 +91,10 @@ REWARD_TERMS = ("reward_speed", "reward_alive", "reward_effort", "reward_aid_wor
 
 
 @dataclass(frozen=True)
-class WalkParams:
+class WalkParams(TomlParams):
     """Walking-task parameters (packaged defaults and their sources in ``nms_gym/tasks/walk.toml``)."""
+
+    _toml = ("nms_gym.tasks", "walk.toml")
 
     network: str
     command_mode: str
@@ -147,25 +146,8 @@ class WalkParams:
         if self.initial_noise > MAX_INITIAL_NOISE_RAD:
             raise ConfigError(f"initial_noise: at most {MAX_INITIAL_NOISE_RAD} rad, got {self.initial_noise}")
 
-    @classmethod
-    def from_toml(cls, path: str | Path) -> WalkParams:
-        """Load a task file strictly."""
-        return from_mapping(cls, read_toml(path), where=Path(path).name)
-
-    @classmethod
-    def default(cls) -> WalkParams:
-        """The packaged default task (``tasks/walk.toml``)."""
-        return _default_params()
-
-    def updated(self, changes: dict) -> WalkParams:
-        """A validated copy with some fields changed (unknown fields are errors naming them)."""
-        return override(self, changes, where="task")
 
 
-@functools.cache
-def _default_params() -> WalkParams:
-    with resources.as_file(resources.files("nms_gym.tasks") / "walk.toml") as p:
-        return WalkParams.from_toml(p)
 
 
 _JOINTS = layout.JOINT_NAMES

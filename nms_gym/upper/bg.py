@@ -14,17 +14,14 @@ before the observation) and the window's mean square. No population rate reaches
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
 import numba as nb
 import numpy as np
 
-from .._config import ConfigError, from_mapping, read_toml
+from .._config import ConfigError, TomlParams
 from ..bg import BGCircuit, BGParams, MLRMapParams, mlr_command_from_gpi
 from ..tasks.base import ActionField, ObsEntry, map_actions
 
@@ -37,8 +34,10 @@ RATE_SCALE = 100.0
 
 
 @dataclass(frozen=True)
-class BGControllerParams:
+class BGControllerParams(TomlParams):
     """How an env runs the circuit (packaged defaults: ``nms_gym/upper/bg.toml``)."""
+
+    _toml = ("nms_gym.upper", "bg.toml")
 
     dt: float  # s, the circuit's integration step
     beta_band_hz: tuple[float, float]  # Hz, band of the online STN power
@@ -74,21 +73,8 @@ class BGControllerParams:
             raise ConfigError(f"BGControllerParams.lfp_spacing_s: must divide lfp_window_s = {self.lfp_window_s!r} s, "
                               f"got {self.lfp_spacing_s!r}")  # fmt: skip
 
-    @classmethod
-    def from_toml(cls, path: str | Path) -> BGControllerParams:
-        """Load a file strictly (unknown keys are errors naming the key)."""
-        return from_mapping(cls, read_toml(path), where=Path(path).name)
-
-    @classmethod
-    def default(cls) -> BGControllerParams:
-        """The packaged defaults."""
-        return _default()
 
 
-@functools.cache
-def _default() -> BGControllerParams:
-    with resources.as_file(resources.files("nms_gym.upper") / "bg.toml") as p:
-        return BGControllerParams.from_toml(p)
 
 
 def _as_dopamine(dopamine: Any) -> float:
