@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-rllib lint bench figures walk results dbs-results walk-results clean clean-cache venv-myosuite
+.PHONY: demo test test-rllib lint docs bench figures walk results dbs-results walk-results clean clean-cache venv-myosuite
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -43,6 +43,11 @@ test-rllib: $(RLLIB_VENV)/.installed
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
+
+# The documentation site (MkDocs Material + mkdocstrings: the pages of docs/ and the API from the docstrings) into
+# site/; strict, so a warning fails it (tests/test_docs_site.py builds it in `make test` too).
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site
 
 # MyoSuite (myoLegWalk-v0, the walker benchmark's second peer) requires gymnasium < 1.3: its own environment
 MYO_VENV := .venv-myosuite

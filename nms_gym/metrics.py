@@ -307,8 +307,10 @@ def clinical_metrics(
         hip_angle: hip flexion angle (rad), same shape.
         hip_velocity: hip angular velocity (rad/s), same shape; default ``np.gradient(hip_angle, t)``.
         t_from: if given, only samples with ``t >= t_from`` are used (skip a start transient).
-        min_prominence_rad, min_prominence_frac, min_spacing_s, lowpass_hz: cycle detection, see
-            :func:`detect_cycles`.
+        min_prominence_rad: cycle detection (see :func:`detect_cycles`), as the next three.
+        min_prominence_frac: cycle detection.
+        min_spacing_s: cycle detection.
+        lowpass_hz: cycle detection.
 
     Returns:
         ``{name: float}`` for ``METRIC_NAMES``: ``swing_period_s`` (mean cycle time, s), ``cadence_per_min``

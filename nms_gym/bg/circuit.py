@@ -235,7 +235,13 @@ class BGCircuit:
             sample is held at its last clean value (a whole number of ``dt``; 0 = none).
 
     Attributes:
-        params, n_envs, n_channels, dt, control_dt, n_sub (steps per control period), time (s), step_index.
+        params: the circuit's constants.
+        n_envs: number of environments.
+        n_channels: action channels.
+        dt: integration step (s).
+        control_dt: period of one :meth:`step` (s).
+        n_sub: integration steps per control period.
+        step_index: integration steps since the last full :meth:`reset` (``time`` = step_index · dt, s).
     """
 
     def __init__(
