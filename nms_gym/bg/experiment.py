@@ -162,32 +162,10 @@ def benchmark_stepper(
     return out
 
 
-def run_bg_experiment(
-    out_dir: str | Path, experiment: BGExperiment | None = None, params: BGParams | None = None, benchmark: bool = False
-) -> dict[str, Any]:
-    """Run the validation experiment, write the figures and ``metrics.json`` into ``out_dir``, return the metrics.
-
-    Args:
-        out_dir: output folder (created).
-        experiment: settings; None = :class:`BGExperiment` defaults.
-        params: circuit constants (their ``dopamine`` is replaced by the levels of the sweep); None = defaults.
-        benchmark: also time the stepper (machine-dependent numbers, under ``metrics["speed"]``).
-
-    Returns:
-        ``{"experiment": {...}, "metrics": {...}}`` as written to ``metrics.json``; ``metrics`` has ``beta_peak_hz``
-        (at the most depleted level), ``beta_power`` (dopamine level as "1.0", "0.8", … → STN beta power,
-        (spikes/s)²), ``beta_power_dbs`` (most depleted level with 130-Hz DBS), ``selection_correct`` (healthy
-        two-channel selection), and the numbers behind every figure.
-    """
-    exp = BGExperiment() if experiment is None else experiment
-    base = BGParams() if params is None else params
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+def _dopamine_sweep(exp: BGExperiment, base: BGParams, m: dict[str, Any]) -> tuple:
+    """1. The dopamine sweep: spectra, beta, peaks, mean rates, noise-free amplitudes, linear margins, thresholds."""
     levels = tuple(exp.dopamine_levels)
     most_depleted = min(levels)
-    m: dict[str, Any] = {}
-
-    # 1. dopamine sweep ------------------------------------------------------------------------------------------------
     runs, spectra = {}, {}
     beta, peaks, means, amp, margin, hopf_hz = {}, {}, {}, {}, {}, {}
     for d in levels:
@@ -217,8 +195,12 @@ def run_bg_experiment(
     m["mean_rates"] = means
     m["oscillation_threshold_dopamine_linear"] = hopf_dopamine(base)
     m["oscillation_threshold_dopamine_simulated"] = oscillation_onset_dopamine(base, dt=exp.dt)
+    return runs, spectra, beta, means, healthy, dep
 
-    # 2. deep-brain stimulation ----------------------------------------------------------------------------------------
+
+def _stimulation(exp: BGExperiment, base: BGParams, m: dict[str, Any], beta: dict, dep: str) -> tuple:
+    """2. Deep-brain stimulation at the most depleted level: 130 Hz, the low frequency, amplitudes, switch-on."""
+    most_depleted = min(exp.dopamine_levels)
     pdep = base.replace(dopamine=most_depleted)
     stim = DBS(exp.dbs_amplitude, exp.dbs_frequency_hz, exp.dbs_pulse_width_s)
     t, r = simulate_bg(pdep, exp.duration, exp.dt, dbs=stim, seed=exp.seed)
@@ -249,8 +231,13 @@ def run_bg_experiment(
         "beta_power_after": band_power(f_a, s_a),
         "note": f"beta power over [{exp.t_start:g}, {exp.dbs_switch_on:g}) s (off) and from 1 s after switch-on (on)",
     }
+    return pdep, stim, t_sw, r_sw, f_dbs, s_dbs, f_low, s_low
 
-    # 3. selection -----------------------------------------------------------------------------------------------------
+
+def _selection(exp: BGExperiment, base: BGParams, m: dict[str, Any], means: dict, healthy: str, dep: str) -> dict:
+    """3. Two-channel selection across dopamine levels and saliences; the rate changes; the DBS operating point."""
+    levels = tuple(exp.dopamine_levels)
+    most_depleted = min(levels)
     sal = np.array(exp.selection_salience, dtype=np.float64)
     if base.n_channels != 2:
         raise ValueError(f"params.n_channels: the selection experiment uses 2 channels, got {base.n_channels}")
@@ -276,8 +263,12 @@ def run_bg_experiment(
         x: 100.0 * (means[dep][x] / means[healthy][x] - 1.0) for x in ("STN", "GPe", "GPi")
     }  # fmt: skip
     m["operating_point"] = operating_point_study()
+    return sel_runs
 
-    # 4. GPi -> MLR command --------------------------------------------------------------------------------------------
+
+def _mlr_commands(exp: BGExperiment, base: BGParams, m: dict[str, Any], pdep: BGParams, stim: DBS) -> dict:
+    """4. The GPi -> MLR command across dopamine levels and under stimulation."""
+    levels = tuple(exp.dopamine_levels)
     mlr, mlr_cmds = {}, {}
     for d in levels:
         cmd = _mlr_run(base.replace(dopamine=d), exp.mlr_steps, exp.seed, None, exp.dt)
@@ -291,8 +282,11 @@ def run_bg_experiment(
     mlr["depleted_dbs"] = {"mean": cmd.mean(axis=0).tolist(), "sd": cmd.std(axis=0).tolist()}
     m["mlr_command"] = mlr
     m["mlr_command_order"] = ["i_inj", "sigma_s", "alpha_MLR", "theta_MLR"]
+    return mlr_cmds
 
-    # 5. integration-step convergence (noise-free limit cycle at the most depleted level) ------------------------------
+
+def _step_convergence(exp: BGExperiment, pdep: BGParams, m: dict[str, Any]) -> None:
+    """5. Integration-step convergence of the noise-free limit cycle at the most depleted level."""
     conv = {}
     for dt in exp.convergence_dts:
         t, r = simulate_bg(pdep.replace(noise_sd=0.0), 6.0, dt, cortex=_kick(pdep.cortex_rate))
@@ -303,6 +297,35 @@ def run_bg_experiment(
             "peak_hz": peak_frequency(fq, sq),
         }
     m["dt_convergence"] = conv
+
+
+def run_bg_experiment(
+    out_dir: str | Path, experiment: BGExperiment | None = None, params: BGParams | None = None, benchmark: bool = False
+) -> dict[str, Any]:
+    """Run the validation experiment, write the figures and ``metrics.json`` into ``out_dir``, return the metrics.
+
+    Args:
+        out_dir: output folder (created).
+        experiment: settings; None = :class:`BGExperiment` defaults.
+        params: circuit constants (their ``dopamine`` is replaced by the levels of the sweep); None = defaults.
+        benchmark: also time the stepper (machine-dependent numbers, under ``metrics["speed"]``).
+
+    Returns:
+        ``{"experiment": {...}, "metrics": {...}}`` as written to ``metrics.json``; ``metrics`` has ``beta_peak_hz``
+        (at the most depleted level), ``beta_power`` (dopamine level as "1.0", "0.8", … → STN beta power,
+        (spikes/s)²), ``beta_power_dbs`` (most depleted level with 130-Hz DBS), ``selection_correct`` (healthy
+        two-channel selection), and the numbers behind every figure.
+    """
+    exp = BGExperiment() if experiment is None else experiment
+    base = BGParams() if params is None else params
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    m: dict[str, Any] = {}
+    runs, spectra, beta, means, healthy, dep = _dopamine_sweep(exp, base, m)
+    pdep, stim, t_sw, r_sw, f_dbs, s_dbs, f_low, s_low = _stimulation(exp, base, m, beta, dep)
+    sel_runs = _selection(exp, base, m, means, healthy, dep)
+    mlr_cmds = _mlr_commands(exp, base, m, pdep, stim)
+    _step_convergence(exp, pdep, m)
     if benchmark:
         m["speed"] = benchmark_stepper(dt=exp.dt)
 
