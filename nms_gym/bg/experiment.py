@@ -355,28 +355,8 @@ def _jsonable(x: Any) -> Any:
 
 
 # ----------------------------------------------------------------------------------------------------------------------
-def _figures(out, exp, runs, spectra, m, t_sw, r_sw, f_dbs, s_dbs, f_low, s_low, sel_runs, mlr_cmds) -> list[Path]:
-    from nms_gym._plot import new_figure
-
-    levels = sorted(exp.dopamine_levels, reverse=True)
-    hi, lo = levels[0], levels[-1]
-    colors = {
-        "STN": "tab:red",
-        "GPe": "tab:blue",
-        "GPi": "tab:purple",
-        "D1": "tab:green",
-        "D2": "tab:olive",
-        "Thal": "tab:gray",
-    }
-    paths = []
-
-    def save(fig, name):
-        fig.tight_layout()
-        path = out / name
-        fig.savefig(path, dpi=120)
-        paths.append(path)
-
-    # rates over time, healthy vs depleted
+def _fig_rates(colors, hi, lo, new_figure, runs) -> Any:
+    """The figure bg_rates.png: rates over time, healthy vs depleted."""
     fig, axes = new_figure(3, 2, figsize=(10, 7), sharex=True)
     for col, d in enumerate((hi, lo)):
         t, r = runs[d]
@@ -390,9 +370,11 @@ def _figures(out, exp, runs, spectra, m, t_sw, r_sw, f_dbs, s_dbs, f_low, s_low,
             ax.grid(alpha=0.3)
         axes[0, col].set_title(f"dopamine {d:g}" + (" (healthy)" if d == 1.0 else " (depleted)"))
         axes[2, col].set_xlabel("time (s)")
-    save(fig, "bg_rates.png")
+    return fig
 
-    # spectra across dopamine
+
+def _fig_spectra(levels, new_figure, spectra) -> Any:
+    """The figure bg_spectra.png: spectra across dopamine."""
     fig, ax = new_figure(figsize=(7, 4))
     import matplotlib
 
@@ -407,9 +389,11 @@ def _figures(out, exp, runs, spectra, m, t_sw, r_sw, f_dbs, s_dbs, f_low, s_low,
     ax.set_title("STN power spectra across dopamine levels")
     ax.legend(fontsize=7, frameon=False)
     ax.grid(alpha=0.3, which="both")
-    save(fig, "bg_spectra.png")
+    return fig
 
-    # beta power vs dopamine
+
+def _fig_beta_vs_dopamine(levels, m, new_figure) -> Any:
+    """The figure bg_beta_vs_dopamine.png: beta power vs dopamine."""
     fig, ax = new_figure(figsize=(7, 4))
     ds = np.array(levels)
     bp = np.array([m["beta_power"][_key(d)] for d in levels])
@@ -427,9 +411,11 @@ def _figures(out, exp, runs, spectra, m, t_sw, r_sw, f_dbs, s_dbs, f_low, s_low,
     ax2.legend(loc="center right", fontsize=7, frameon=False)
     ax.set_title("Beta power rises as dopamine falls")
     ax.grid(alpha=0.3)
-    save(fig, "bg_beta_vs_dopamine.png")
+    return fig
 
-    # DBS
+
+def _fig_dbs(exp, f_dbs, f_low, lo, m, new_figure, r_sw, s_dbs, s_low, spectra, t_sw) -> Any:
+    """The figure bg_dbs.png: DBS."""
     fig, axes = new_figure(1, 3, figsize=(13, 3.8))
     w = (t_sw >= exp.dbs_switch_on - 1.0) & (t_sw <= exp.dbs_switch_on + 1.0)
     axes[0].plot(t_sw[w], r_sw["STN"][w, 0], color="tab:red", lw=0.8, label="STN (soma)")
@@ -463,9 +449,11 @@ def _figures(out, exp, runs, spectra, m, t_sw, r_sw, f_dbs, s_dbs, f_low, s_low,
     axes[2].legend(fontsize=7, frameon=False)
     for ax in axes:
         ax.grid(alpha=0.3)
-    save(fig, "bg_dbs.png")
+    return fig
 
-    # selection
+
+def _fig_selection(hi, levels, lo, m, new_figure, sel_runs) -> Any:
+    """The figure bg_selection.png: selection."""
     shown = [d for d in levels if d in (hi, 0.6, 0.4, lo)] or levels
     fig, axes = new_figure(1, len(shown) + 1, figsize=(3.3 * (len(shown) + 1), 3.6))
     for ax, d in zip(axes, shown, strict=False):
@@ -485,9 +473,11 @@ def _figures(out, exp, runs, spectra, m, t_sw, r_sw, f_dbs, s_dbs, f_low, s_low,
     ax.set_ylabel("GPi_other − GPi_salient (spikes/s)")
     ax.set_title("Selection contrast")
     ax.grid(alpha=0.3)
-    save(fig, "bg_selection.png")
+    return fig
 
-    # MLR map
+
+def _fig_mlr(exp, levels, lo, mlr_cmds, new_figure) -> Any:
+    """The figure bg_mlr.png: MLR map."""
     fig, axes = new_figure(1, 2, figsize=(10, 3.6))
     keys = [_key(d) for d in levels]
     for ax, (lab, idx) in zip(axes, (("alpha_MLR (PF gain)", 2), ("sigma_s (RG frequency knob)", 1)), strict=True):
@@ -504,5 +494,49 @@ def _figures(out, exp, runs, spectra, m, t_sw, r_sw, f_dbs, s_dbs, f_low, s_low,
         ax.legend(fontsize=7, frameon=False)
     axes[0].set_title("GPi → MLR: movement amplitude command")
     axes[1].set_title("GPi → MLR: rhythm command")
-    save(fig, "bg_mlr.png")
+    return fig
+
+
+def _figures(out, exp, runs, spectra, m, t_sw, r_sw, f_dbs, s_dbs, f_low, s_low, sel_runs, mlr_cmds) -> list[Path]:
+    from nms_gym._plot import new_figure
+
+    levels = sorted(exp.dopamine_levels, reverse=True)
+    hi, lo = levels[0], levels[-1]
+    colors = {
+        "STN": "tab:red",
+        "GPe": "tab:blue",
+        "GPi": "tab:purple",
+        "D1": "tab:green",
+        "D2": "tab:olive",
+        "Thal": "tab:gray",
+    }
+    paths = []
+
+    def save(fig, name):
+        fig.tight_layout()
+        path = out / name
+        fig.savefig(path, dpi=120)
+        paths.append(path)
+
+    save(_fig_rates(colors=colors, hi=hi, lo=lo, new_figure=new_figure, runs=runs), "bg_rates.png")
+    save(_fig_spectra(levels=levels, new_figure=new_figure, spectra=spectra), "bg_spectra.png")
+    save(_fig_beta_vs_dopamine(levels=levels, m=m, new_figure=new_figure), "bg_beta_vs_dopamine.png")
+    save(
+        _fig_dbs(
+            exp=exp,
+            f_dbs=f_dbs,
+            f_low=f_low,
+            lo=lo,
+            m=m,
+            new_figure=new_figure,
+            r_sw=r_sw,
+            s_dbs=s_dbs,
+            s_low=s_low,
+            spectra=spectra,
+            t_sw=t_sw,
+        ),
+        "bg_dbs.png",
+    )
+    save(_fig_selection(hi=hi, levels=levels, lo=lo, m=m, new_figure=new_figure, sel_runs=sel_runs), "bg_selection.png")
+    save(_fig_mlr(exp=exp, levels=levels, lo=lo, mlr_cmds=mlr_cmds, new_figure=new_figure), "bg_mlr.png")
     return paths
