@@ -314,7 +314,6 @@ class BGParams(TomlParams):
         return p
 
 
-
 @dataclass(frozen=True)
 class DBS:
     """A train of deep-brain-stimulation pulses delivered to the STN.

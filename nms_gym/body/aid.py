@@ -96,9 +96,6 @@ class AidParams(TomlParams):
         return self.replace(aid=level)
 
 
-
-
-
 def pack_aid(aid: AidParams, body: Gait2deParams | None = None) -> np.ndarray:
     """The (NAID,) float64 block the compiled aid reads (the constant support as a force: f_bw m g in N, m g from
     ``body``'s masses, default the original 75 kg body)."""

@@ -271,7 +271,6 @@ class CPGParams(TomlParams):
         return p
 
 
-
 _StepTable = tuple[tuple[float, float], ...]
 
 

@@ -91,9 +91,6 @@ class DBSParams(TomlParams):
             raise ConfigError(f"initial_noise: at most {MAX_INITIAL_NOISE_RAD} rad, got {self.initial_noise}")
 
 
-
-
-
 N_LFP = 26
 """Samples of the electrode window in the observation (``nms_gym/upper/bg.toml``: 260 ms at 10 ms spacing)."""
 OBSERVATIONS: tuple[ObsEntry, ...] = (

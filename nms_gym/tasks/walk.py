@@ -147,9 +147,6 @@ class WalkParams(TomlParams):
             raise ConfigError(f"initial_noise: at most {MAX_INITIAL_NOISE_RAD} rad, got {self.initial_noise}")
 
 
-
-
-
 _JOINTS = layout.JOINT_NAMES
 
 

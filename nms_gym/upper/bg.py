@@ -74,9 +74,6 @@ class BGControllerParams(TomlParams):
                               f"got {self.lfp_spacing_s!r}")  # fmt: skip
 
 
-
-
-
 def _as_dopamine(dopamine: Any) -> float:
     ok = isinstance(dopamine, int | float | np.floating | np.integer) and not isinstance(dopamine, bool)
     if not (ok and math.isfinite(dopamine) and 0.0 <= dopamine <= 1.0):
