@@ -41,13 +41,13 @@ def neutral_action(dtype: type = np.float32) -> np.ndarray:
     return (2.0 * (command - COMMAND_LOW) / (COMMAND_HIGH - COMMAND_LOW) - 1.0).astype(dtype)
 
 
-def dbs_action(amplitude: float, frequency_hz: float) -> np.ndarray:
-    """The DBS envs' normalised action (2,) float32 for a stimulator setting (amplitude in [0, 1], frequency in Hz),
-    by the controller's action ranges (``nms_gym/upper/bg.toml``)."""
+def dbs_action(amplitude: float | np.ndarray, frequency_hz: float | np.ndarray) -> np.ndarray:
+    """The DBS envs' normalised action (..., 2) float32 for stimulator settings (amplitude in [0, 1], frequency in Hz;
+    scalars give (2,), arrays broadcast), by the controller's action ranges (``nms_gym/upper/bg.toml``)."""
     from .upper.bg import BGControllerParams
 
     p = BGControllerParams.default()
-    phys = np.array([amplitude, frequency_hz], dtype=np.float64)
+    phys = np.stack(np.broadcast_arrays(np.asarray(amplitude, np.float64), np.asarray(frequency_hz, np.float64)), -1)
     lo = np.array([p.dbs_amplitude_range[0], p.dbs_frequency_range[0]])
     hi = np.array([p.dbs_amplitude_range[1], p.dbs_frequency_range[1]])
     if not np.all((phys >= lo) & (phys <= hi)):
@@ -93,7 +93,7 @@ def single_threshold_policy(threshold: float = 0.4, amplitude: float = 0.5, freq
         a = state.setdefault("amp", np.zeros(beta.shape[0]))
         target = np.where(beta > thr, amplitude, 0.0)
         a += np.clip(target - a, -rate, rate)
-        return np.stack([dbs_action(float(v), frequency_hz) for v in a])
+        return dbs_action(a, frequency_hz)
 
     return policy
 
@@ -111,7 +111,7 @@ def dual_threshold_policy(lower: float = 0.2, upper: float = 0.4, step: float = 
         a = state.setdefault("amp", np.zeros(beta.shape[0]))
         a += np.where(beta > upper * ref, step, np.where(beta < lower * ref, -step, 0.0))
         np.clip(a, 0.0, max_amplitude, out=a)
-        return np.stack([dbs_action(float(v), frequency_hz) for v in a])
+        return dbs_action(a, frequency_hz)
 
     return policy
 
@@ -132,7 +132,7 @@ def pid_policy(target: float = 0.2, kp: float = 0.5, ki: float = 2.0, kd: float 
         np.clip(integ, 0.0, max_amplitude / ki if ki > 0 else 0.0, out=integ)
         a = np.clip(kp * e + ki * integ + kd * (e - prev) / control_dt, 0.0, max_amplitude)
         prev[:] = e
-        return np.stack([dbs_action(float(v), frequency_hz) for v in a])
+        return dbs_action(a, frequency_hz)
 
     return policy
 
@@ -196,18 +196,23 @@ def evaluate_policy(
     seed: int = 10_000,
     env_kwargs: dict[str, Any] | None = None,
     warmup_s: float = METRICS_WARMUP_S,
+    seeds: list[int] | None = None,
 ) -> dict[str, Any]:
-    """Run ``episodes`` episodes (seeds ``seed + i``) to their end — the time limit, or a task's own termination (a
-    walker's fall; numerical failure is an error); returns ``{"episodes": [...], "mean": ..., "sd": ...}``, each
-    episode with its ``return``, ``length_s`` and ``termination`` (``"time_limit"`` or the task's reason)."""
+    """Run ``episodes`` episodes (seeds ``seed + i``, or the given ``seeds``, one per episode) to their end — the time
+    limit, or a task's own termination (a walker's fall; numerical failure is an error); returns ``{"episodes": [...],
+    "mean": ..., "sd": ...}``, each episode with its ``return``, ``length_s`` and ``termination`` (``"time_limit"`` or
+    the task's reason)."""
     if episodes < 1:
         raise ValueError(f"episodes: expected a positive integer, got {episodes}")
+    seeds = [seed + i for i in range(episodes)] if seeds is None else [int(v) for v in seeds]
+    if len(seeds) != episodes:
+        raise ValueError(f"seeds: expected one per episode ({episodes}), got {len(seeds)}")
     import nms_gym  # noqa: F401  (registers the ids)
 
     venv = gym.make_vec(env_id, num_envs=episodes, vectorization_mode="vector_entry_point",
                         autoreset_mode="NextStep", **(env_kwargs or {}))  # fmt: skip
     steps = venv.max_episode_steps
-    obs, info = venv.reset(seed=seed)
+    obs, info = venv.reset(seed=seeds)
     ret = np.zeros(episodes)
     perr = np.zeros(episodes)
     aerr = np.zeros(episodes)
@@ -246,7 +251,7 @@ def evaluate_policy(
     venv.close()
     per_episode = []
     for i in range(episodes):
-        row = {"seed": seed + i, "return": float(ret[i]), "length_s": float(length[i]), "termination": reason[i]}
+        row = {"seed": seeds[i], "return": float(ret[i]), "length_s": float(length[i]), "termination": reason[i]}
         if tracking:
             row["period_error"] = float(perr[i] / max(counted, 1))
             row["amplitude_error"] = float(aerr[i] / max(counted, 1))
@@ -291,40 +296,11 @@ def evaluate_constants(
     def policy(obs: np.ndarray) -> np.ndarray:
         return rows
 
+    result = evaluate_policy(policy, env_id, rows.shape[0], seed, env_kwargs,
+                             seeds=[seed + i % episodes for i in range(rows.shape[0])])["episodes"]  # fmt: skip
     out = []
-    result = _evaluate_rows(policy, env_id, rows.shape[0], seed, episodes, env_kwargs)
     for k in range(acts.shape[0]):
         eps = result[k * episodes : (k + 1) * episodes]
         mean, sd = _stats(eps)
         out.append({"action": acts[k].tolist(), "episodes": eps, "mean": mean, "sd": sd})
     return out
-
-
-def _evaluate_rows(policy: Policy, env_id: str, n: int, seed: int, period: int,
-                   env_kwargs: dict[str, Any] | None) -> list[dict[str, Any]]:  # fmt: skip
-    """Per-episode results of ``n`` envs whose row i is seeded ``seed + (i mod period)``."""
-    import nms_gym  # noqa: F401  (registers the ids)
-
-    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", autoreset_mode="NextStep",
-                        **(env_kwargs or {}))  # fmt: skip
-    try:
-        obs, _ = venv.reset(seed=[seed + (i % period) for i in range(n)])
-        ret = np.zeros(n)
-        alive = np.ones(n, dtype=bool)
-        last: dict[str, np.ndarray] = {}
-        for _ in range(venv.max_episode_steps):
-            obs, reward, term, trunc, info = venv.step(np.asarray(policy(obs), dtype=np.float32))
-            ret += np.where(alive, reward, 0.0)
-            ended = alive & (term | trunc)
-            if np.any(ended & term):
-                raise RuntimeError(f"evaluation: an episode ended early ({info['termination'][ended & term]})")
-            for key in (c for c in info if c.startswith("clinical_")):
-                if ended.any():
-                    last.setdefault(key, np.full(n, np.nan))[ended] = info[key][ended]
-            alive &= ~ended
-            if not alive.any():
-                break
-    finally:
-        venv.close()
-    return [{"seed": seed + (i % period), "return": float(ret[i]), **{k: float(v[i]) for k, v in last.items()}}
-            for i in range(n)]  # fmt: skip
