@@ -31,6 +31,7 @@ from nms_gym.bg.analysis import (
     BETA_BAND,
     band_power,
     beta_bursts,
+    beta_power,
     hopf_dopamine,
     oscillation_amplitude,
     oscillation_onset_dopamine,
@@ -114,11 +115,12 @@ def operating_point_study(
     p = BGParams(dopamine=dopamine)
 
     def power(params: BGParams, dbs: DBS | None = None, movement: float | None = None) -> float:
-        return float(np.mean([beta_power_of(simulate_bg(params, duration, dt, dbs=dbs, seed=s, movement=movement))
+        return float(np.mean([beta_power(*simulate_bg(params, duration, dt, dbs=dbs, seed=s, movement=movement))
                               for s in seeds]))  # fmt: skip
 
-    off = power(p)
-    bursts = [beta_bursts(*_stn(simulate_bg(p, duration, dt, seed=s))) for s in seeds]
+    off_runs = [simulate_bg(p, duration, dt, seed=s) for s in seeds]  # the unstimulated runs: beta and its bursts
+    off = float(np.mean([beta_power(*run) for run in off_runs]))
+    bursts = [beta_bursts(t, rates["STN"]) for t, rates in off_runs]
     return {
         "dopamine": dopamine,
         "beta_power": off,
@@ -131,15 +133,6 @@ def operating_point_study(
         },
         "note": f"{len(seeds)} seeds x {duration:g} s at dt {dt * 1e3:g} ms; beta power from 1 s (Welch, 13-30 Hz)",
     }
-
-
-def beta_power_of(run: tuple[np.ndarray, dict[str, np.ndarray]]) -> float:
-    f, s = stn_spectrum(*run)
-    return band_power(f, s)
-
-
-def _stn(run: tuple[np.ndarray, dict[str, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
-    return run[0], run[1]["STN"]
 
 
 def benchmark_stepper(
