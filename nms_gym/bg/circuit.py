@@ -291,7 +291,6 @@ class BGCircuit:
         self._stim = _rest_stim(n)
         self._move = np.zeros((c, n))
         self._use_dbs = False
-        self._blank_steps = 0
         self._sense = np.zeros((self.n_sub, n))
         self._rec = np.zeros((1, K.N_REC, c, n))
         self._gpi = np.zeros((c, n))
@@ -461,8 +460,7 @@ class BGCircuit:
     def band_power(self) -> np.ndarray:
         """The online band power of the channel-mean STN somatic rate ((spikes/s)², shape (n_envs,)): the moving
         average of its squared band-passed value (``band``, ``band_tau`` of the constructor); 0 after a reset."""
-        if self._band is None:
-            raise ValueError("band_power: the circuit was built without a band (BGCircuit(..., band=(low, high)))")
+        self._need_band("band_power")
         return self._band_power.copy()
 
     def step(
@@ -553,17 +551,21 @@ class BGCircuit:
             _raise_divergence(self._u, self._eta, self.time)
         return self._gpi.T.copy()
 
+    def _need_band(self, name: str) -> None:
+        if self._band is None:
+            raise ValueError(f"{name}: the circuit was built without a band (BGCircuit(..., band=(low, high)))")
+
     @property
     def gpi_beta_power(self) -> np.ndarray:
         """The online band power of each channel's GPi rate ((spikes/s)², (n_envs, n_channels)), tracked like
         :attr:`band_power`: the beta pattern of the output that the MLR readout sees."""
-        if self._band is None:
-            raise ValueError("gpi_beta_power: the circuit was built without a band (BGCircuit(..., band=(low, high)))")
+        self._need_band("gpi_beta_power")
         return self._gpi_band_power.T.copy()
 
     @property
     def gpi_beta_view(self) -> np.ndarray:
         """:attr:`gpi_beta_power` as a read-only view (n_channels, n_envs) for hot paths."""
+        self._need_band("gpi_beta_power")
         return _readonly(self._gpi_band_power)
 
     @property
@@ -585,8 +587,7 @@ class BGCircuit:
     @property
     def band_power_view(self) -> np.ndarray:
         """:attr:`band_power` as a read-only view (updated in place by each step) for hot paths."""
-        if self._band is None:
-            raise ValueError("band_power: the circuit was built without a band (BGCircuit(..., band=(low, high)))")
+        self._need_band("band_power")
         return _readonly(self._band_power)
 
 
