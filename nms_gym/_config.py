@@ -247,7 +247,7 @@ class TomlParams:
 
     * ``from_toml(path, table=None)`` parses a file strictly (unknown keys are errors naming the key; a ``base``
       key derives the file from a sibling, :func:`read_derived_toml`);
-    * ``default()`` is the packaged file's (parsed once, cached);
+    * ``default()`` is the packaged file's, ``from_package(name)`` another packaged file's (each parsed once);
     * ``replace(**changes)`` is a validated copy with fields changed (dotted keys reach nested tables; an unknown
       field is an error naming it; the dataclass's own checks run again).
     """
@@ -270,7 +270,15 @@ class TomlParams:
     @classmethod
     def default(cls: type[T]) -> T:
         """The packaged defaults (``_toml``), parsed once."""
-        return _packaged(cls)  # type: ignore[arg-type]
+        return cls.from_package()  # type: ignore[attr-defined]
+
+    @classmethod
+    def from_package(cls: type[T], name: str | None = None) -> T:
+        """A packaged file of the class's package (default: its own ``_toml`` file), parsed once."""
+        key = (cls, cls._toml[1] if name is None else name)  # type: ignore[attr-defined]
+        if key not in _PACKAGED:
+            _PACKAGED[key] = cls.from_toml(cls.packaged_file(name))  # type: ignore[attr-defined]
+        return _PACKAGED[key]
 
     @classmethod
     def packaged_file(cls, name: str | None = None) -> Path:
@@ -291,10 +299,4 @@ class TomlParams:
         return override(self, changes, where=owner)
 
 
-_PACKAGED: dict[type, Any] = {}
-
-
-def _packaged(cls: type) -> Any:
-    if cls not in _PACKAGED:
-        _PACKAGED[cls] = cls.from_toml(cls.packaged_file())
-    return _PACKAGED[cls]
+_PACKAGED: dict[tuple[type, str], Any] = {}

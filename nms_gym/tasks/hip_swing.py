@@ -29,7 +29,6 @@ episode's clinical metrics of the hip angle (:mod:`nms_gym.metrics`) go into the
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -105,16 +104,11 @@ class HipSwingParams(TomlParams):
         """A task file of the package, ``nms_gym/tasks/<name>.toml`` (``"hip_swing"`` or ``"hip_swing_v1"``)."""
         if name not in PACKAGED_TASK_FILES:
             raise ConfigError(f"task file: unknown {name!r}; valid are {list(PACKAGED_TASK_FILES)}")
-        return _packaged_params(name)
+        return cls.from_package(f"{name}.toml")
 
 
 PACKAGED_TASK_FILES = ("hip_swing", "hip_swing_v1")
 """The hip-swing task files shipped in ``nms_gym/tasks``."""
-
-
-@functools.cache
-def _packaged_params(name: str) -> HipSwingParams:
-    return HipSwingParams.from_toml(HipSwingParams.packaged_file(f"{name}.toml"))
 
 
 OBSERVATIONS: tuple[ObsEntry, ...] = (
