@@ -320,18 +320,39 @@ def test_tremor_adds_power_at_4_to_6_hz(cls, swing_factor):
         assert powers["tremor"] > factor * powers[None], (powers, factor)
 
 
-@pytest.mark.parametrize("limit", [60, 150])
-def test_episode_metrics_at_any_time_limit_without_a_second_argument(limit):
-    """``gym.make(id, max_episode_steps=N)``: the step that the TimeLimit truncates carries the episode metrics."""
-    env = gym.make("nms_gym/HipSwing-v1", max_episode_steps=limit)
+@pytest.mark.parametrize("limit", [7, 60, 1000, 1013])
+def test_episode_metrics_at_any_time_limit_through_the_wrapper(limit):
+    """``EpisodeMetrics(gym.make(id, max_episode_steps=N))``: the step that the TimeLimit truncates, and only it,
+    carries the episode metrics, for limits below, at and above the registered 1000 (no stack inspection: the
+    wrapper sees ``truncated``)."""
+    from nms_gym.envs import EpisodeMetrics
+
+    env = EpisodeMetrics(gym.make("nms_gym/HipSwing-v1", max_episode_steps=limit))
     env.reset(seed=0)
-    for k in range(limit):
-        _, _, term, trunc, info = env.step(CONSTANT)
-        assert not term
-        assert trunc == (k == limit - 1)
-        assert ("clinical_hip_rom_rad" in info) == (k == limit - 1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # (the env's own episode_steps is off under the wrapper: no warning past 1000)
+        for k in range(limit):
+            _, _, term, trunc, info = env.step(CONSTANT)
+            assert not term
+            assert trunc == (k == limit - 1)
+            assert ("clinical_hip_rom_rad" in info) == (k == limit - 1), k
     assert info["clinical_n_cycles"] >= 0 and "termination" not in info
+    np.testing.assert_equal(info["clinical_hip_rom_rad"], env.unwrapped.engine.end_info(0)["clinical_hip_rom_rad"])
+    if limit > 200:  # (a 7-step episode is all warm-up: NaN)
+        assert 0.5 < info["clinical_hip_rom_rad"] < 1.5
+
+
+def test_episode_metrics_at_the_envs_own_episode_steps():
+    """Without the wrapper the env puts the metrics into the info of its ``episode_steps``'th step (the registration's
+    1000 under ``gym.make(id)``), and warns once when the episode goes on past it (a longer TimeLimit)."""
+    env = gym.make("nms_gym/HipSwing-v1")
+    assert env.unwrapped.episode_steps == env.spec.max_episode_steps == 1000
     bare = HipSwingV1Env(episode_steps=30)  # no TimeLimit around it: its own episode_steps
     bare.reset(seed=0)
     infos = [bare.step(CONSTANT)[4] for _ in range(30)]
     assert "clinical_hip_rom_rad" in infos[-1] and "clinical_hip_rom_rad" not in infos[-2]
+    with pytest.warns(UserWarning, match="past episode_steps = 30.*EpisodeMetrics"):
+        bare.step(CONSTANT)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        bare.step(CONSTANT)  # (once)

@@ -89,7 +89,9 @@ def test_dbs_reward_terms_and_energy(dbs_runs):
 
 
 def test_dbs_env_episode_end_carries_the_metrics():
-    env = gym.make("nms_gym/DBS-v1", max_episode_steps=150)
+    from nms_gym.envs import EpisodeMetrics
+
+    env = EpisodeMetrics(gym.make("nms_gym/DBS-v1", max_episode_steps=150))
     env.reset(seed=3)
     for _ in range(150):
         *_, trunc, info = env.step(np.array([0.0, 0.3], dtype=np.float32))  # 130 Hz at amplitude 0.5

@@ -10,7 +10,7 @@ from gymnasium.utils.env_checker import data_equivalence
 from gymnasium.vector import AutoresetMode
 
 import nms_gym  # noqa: F401
-from nms_gym.envs import DBSVectorEnv, HipSwingV1VectorEnv, WalkVectorEnv
+from nms_gym.envs import DBSVectorEnv, EpisodeMetrics, HipSwingV1VectorEnv, WalkVectorEnv
 
 N, STEPS, LIMIT = 3, 95, 40  # 95 steps of 40-step episodes: two autoresets per sub-env
 
@@ -19,7 +19,7 @@ def _pair(env_id: str, mode: AutoresetMode, limit: int = LIMIT, **kwargs):
     native = gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point", autoreset_mode=mode,
                           max_episode_steps=limit, **kwargs)  # fmt: skip
     sync = gym.make_vec(env_id, num_envs=N, vectorization_mode="sync", max_episode_steps=limit,
-                        vector_kwargs={"autoreset_mode": mode}, **kwargs)  # fmt: skip
+                        vector_kwargs={"autoreset_mode": mode}, wrappers=[EpisodeMetrics], **kwargs)  # fmt: skip
     return native, sync
 
 

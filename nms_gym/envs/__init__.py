@@ -14,6 +14,7 @@ from typing import Any
 from .registration import ENV_VARIANTS, EPISODE_STEPS, register_envs
 
 _LAZY = {
+    "EpisodeMetrics": ".adapters",
     "NmsEnv": ".adapters",
     "NmsVectorEnv": ".adapters",
     "DBSEnv": ".dbs",

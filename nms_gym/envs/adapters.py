@@ -8,7 +8,7 @@ only adds a task's docstring) with keyword arguments (``nms_gym.envs.registratio
 from __future__ import annotations
 
 import logging
-import sys
+import warnings
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
@@ -59,20 +59,6 @@ def as_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     return arr.astype(np.float64, copy=False)
 
 
-def _time_limit(env: gym.Env) -> int | None:
-    """The step limit of the innermost ``gymnasium.wrappers.TimeLimit`` around ``env``, found from inside ``env``'s
-    ``reset`` (which that wrapper calls): Gymnasium gives an env no other way to know the limit a wrapper enforces,
-    and the env puts its episode metrics into the info of the step that the limit truncates. None without one."""
-    frame = sys._getframe(2)
-    limits = []
-    while frame is not None:
-        owner = frame.f_locals.get("self")
-        if isinstance(owner, gym.wrappers.TimeLimit) and owner.unwrapped is env:
-            limits.append(owner._max_episode_steps)
-        frame = frame.f_back
-    return min(limits) if limits else None
-
-
 def _check_initial_noise(initial_noise: Any) -> None:
     if initial_noise is None:
         return
@@ -92,9 +78,10 @@ class NmsEnv(gym.Env):
         task: overrides of the task's parameters (its TOML's keys).
         initial_noise: rad, half-width of the initial perturbation (the task's ``initial_noise``); None = the
             task file's.
-        episode_steps: the episode length after which the env puts the episode metrics into the step's info, when no
-            Gymnasium ``TimeLimit`` wraps it (one that does — ``gym.make(id)``, ``gym.make(id,
-            max_episode_steps=N)`` — sets the length itself). Truncation is the ``TimeLimit``'s.
+        episode_steps: the episode length after which the env puts the episode metrics into the step's info (the
+            registrations pass their ``max_episode_steps``, 1000). Truncation is Gymnasium's ``TimeLimit``'s, which an
+            env cannot see: under another limit, wrap the env in :class:`EpisodeMetrics` (any limit), or pass
+            ``episode_steps=N`` with ``max_episode_steps=N``.
         render_mode: ``"rgb_array"`` or ``"human"``.
         upper_controller: ``"agent"`` (the action is the CPG command) or ``"bg"`` (the basal ganglia in between, the
             action the cortical drive; :mod:`nms_gym.upper`); None = the task's own.
@@ -135,7 +122,10 @@ class NmsEnv(gym.Env):
         self._renderer = None
         self._headless = False
         self.last_frame: np.ndarray | None = None
-        self._episode_end = episode_steps  # the step whose info carries the episode metrics (see reset)
+        self.episode_steps = episode_steps
+        """The step whose info carries the episode metrics (None: only a termination's; :class:`EpisodeMetrics` sets
+        None and adds them at the truncation it sees)."""
+        self._warned_past_end = False
         self._was_reset = False
 
     @property
@@ -154,8 +144,6 @@ class NmsEnv(gym.Env):
         aid = options.pop("aid", None)
         if options:
             raise ValueError(f"options: unknown key(s) {sorted(options)}; the only option is 'aid' (tasks with an aid)")
-        limit = _time_limit(self)
-        self._episode_end = limit if limit is not None else self._cfg.episode_steps
         self._engine.reset_rows(np.array([0]), [self.np_random], aid=aid)
         self._was_reset = True
         return self._engine.observation()[0], self._engine.info_row(0)
@@ -167,15 +155,26 @@ class NmsEnv(gym.Env):
         terms, reward, code = self._engine.advance(a[None, :])  # validates finiteness
         info = self._engine.info_row(0, terms)
         done = code.item(0) != 0
-        max_steps = self._episode_end
-        if done or (max_steps is not None and self._engine.steps.item(0) >= max_steps):
-            end = self._engine.end_info(0)
-            if not done:
-                del end["termination"]
-            info.update(end)
+        end_step = self.episode_steps
+        if done or (end_step is not None and self._engine.steps.item(0) == end_step):
+            info.update(self.episode_end_info(terminated=done))
+        elif end_step is not None and not self._warned_past_end and self._engine.steps.item(0) > end_step:
+            self._warned_past_end = True
+            warnings.warn(f"the episode went on past episode_steps = {end_step}, whose step carried the episode "
+                          "metrics: under a longer TimeLimit wrap the env in nms_gym.envs.EpisodeMetrics (any limit) "
+                          "or pass episode_steps equal to max_episode_steps", stacklevel=2)  # fmt: skip
         if self.render_mode == "human":
             self.render()
         return self._engine.observation()[0], reward.item(0), done, False, info
+
+    def episode_end_info(self, terminated: bool) -> dict[str, Any]:
+        """What the last info of an episode adds (:meth:`~nms_gym.engine.Engine.end_info`): the episode metrics as
+        ``clinical_<name>``, and, when it ``terminated``, ``termination`` (the reason) and ``failure`` where there is
+        one."""
+        end = self._engine.end_info(0)
+        if not terminated:
+            del end["termination"]
+        return end
 
     def set_next_aid(self, aid: float) -> None:
         """The equilibrium aid's level (in [0, 1]) of the next episodes (from the next reset on; a curriculum's
@@ -207,6 +206,30 @@ class NmsEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+class EpisodeMetrics(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Puts the episode metrics (``clinical_<name>``) into the info of the step that ends an episode — terminated, or
+    truncated by any ``TimeLimit`` inside this wrapper — as Gymnasium's ``RecordEpisodeStatistics`` does for the
+    return: ``EpisodeMetrics(gym.make(id, max_episode_steps=N))``. The env then leaves its own ``episode_steps``
+    (set to None); a termination's info it completes itself.
+
+    Args:
+        env: an env whose ``unwrapped`` is a :class:`NmsEnv`.
+    """
+
+    def __init__(self, env: gym.Env):
+        if not isinstance(env.unwrapped, NmsEnv):
+            raise TypeError(f"env: expected an nms_gym env, got {type(env.unwrapped).__name__}")
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.Wrapper.__init__(self, env)
+        env.unwrapped.episode_steps = None
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if truncated and not terminated:
+            info = {**info, **self.env.unwrapped.episode_end_info(terminated=False)}
+        return obs, reward, terminated, truncated, info
 
 
 def _autoreset_mode(mode: Any) -> AutoresetMode:
