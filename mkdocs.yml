@@ -19,6 +19,7 @@ nav:
   - Ecosystem and speed: performance.md
   - Ecosystem clients: ecosystem.md
   - RLlib: rllib.md
+  - Studies: studies.md
   - Testing: testing.md
   - API reference: api.md
 hooks:

@@ -125,7 +125,7 @@ def main() -> int:
     (args.out / "walk_agents.md").write_text("\n".join(lines))
     print("\n".join(lines))
     try:
-        from nms_gym._plot import new_figure
+        from nms_gym.studies.plotting import new_figure
 
         fig, axs = new_figure(1, 2, figsize=(11, 3.6))
         for label, c in curves.items():

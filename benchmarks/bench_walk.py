@@ -2,7 +2,7 @@
 equilibrium aid (nms_gym/loop/walk.toml), against Gymnasium's Walker2d-v5 measured in the same run.
 
 1. one walker, one core: simulated seconds per wall second of ``ClosedLoop.advance`` in 20 ms control steps (the
-   raw loop) and of ``nms_gym.walking.simulate_walk`` (with its 5 ms recording and fall checks) [target >= 100x];
+   raw loop) and of ``nms_gym.studies.walking.simulate_walk`` (its 5 ms recording and fall checks) [target >= 100x];
 2. native batching: control steps (20 ms = 20 ROS2-F substeps) per second at N = 1, 64, 1024 walkers (one
    ``advance`` call for all; from N = 128 on its row ranges run in one thread per core) [target >= 10,000 per core
    at N = 1024], and N = 1024 on one thread [target: >= 1.7x from one core to two];
@@ -34,7 +34,7 @@ from _common import loadavg, machine_info, verdict
 
 from nms_gym.loop import ClosedLoop, LoopConfig
 from nms_gym.loop.modifiers import LoopModifiers
-from nms_gym.walking import WalkExperiment, simulate_walk
+from nms_gym.studies.walking import WalkExperiment, simulate_walk
 
 CONTROL_DT = 0.02  # s, one control step (the envs' default)
 TARGET_RTF = 100.0  # one walker, one core [issue 14 item 9]

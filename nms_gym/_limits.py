@@ -1,7 +1,7 @@
 """Bounds on what one run may allocate: a recording that would exceed the limit is refused before it is allocated.
 
-Every function that records a run into memory (:func:`nms_gym.walking.simulate_walk`,
-:func:`nms_gym.reproduce.run_hip_swing`, :meth:`nms_gym.loop.ClosedLoop.simulate`, :func:`nms_gym.body.simulate`,
+Every function that records a run into memory (:func:`nms_gym.studies.walking.simulate_walk`,
+:func:`nms_gym.studies.paper.run_hip_swing`, :meth:`nms_gym.loop.ClosedLoop.simulate`, :func:`nms_gym.body.simulate`,
 :func:`nms_gym.neural.simulate_cpg`, :func:`nms_gym.bg.simulate_bg`) computes the size of its recording from its
 arguments first and calls :func:`check_recording`; above :func:`recording_limit` it raises
 :class:`RecordingTooLarge` (a ``ValueError``) naming the argument and giving the estimate, so that a mistyped

@@ -95,15 +95,15 @@ _REPRODUCE_HELP = {
 
 
 def _reproduce_defaults() -> dict:
-    """The CLI's defaults: those of :class:`nms_gym.reproduce.HipSwingExperiment` (one source)."""
-    from .reproduce import HipSwingExperiment
+    """The CLI's defaults: those of :class:`nms_gym.studies.paper.HipSwingExperiment` (one source)."""
+    from .studies.paper import HipSwingExperiment
 
     d = HipSwingExperiment()
     return {k: getattr(d, k) for k in _REPRODUCE_HELP if k in {f.name for f in dataclasses.fields(d)}}
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from .reproduce import HipSwingExperiment, run_hip_swing, write_outputs
+    from .studies.paper import HipSwingExperiment, run_hip_swing, write_outputs
 
     out = _out_dir(args.out)
     exp = HipSwingExperiment(
@@ -163,7 +163,7 @@ def _walk_experiment_doc(exp) -> dict:
 
 
 def cmd_walk(args: argparse.Namespace) -> int:
-    from .walking import (
+    from .studies.walking import (
         WalkExperiment,
         command_sweep,
         largest_push,
@@ -247,7 +247,7 @@ def _json_clean(v):
 
 def _write_sweep(rows: list[dict], out: Path) -> Path:
     """The speed-from-command table (CSV) and its figure; returns the figure's path."""
-    from ._plot import new_figure
+    from .studies.plotting import new_figure
 
     keys = list(rows[0]) if rows else []
     (out / "speed_table.csv").write_text(
@@ -285,7 +285,7 @@ def warm_up(log=print) -> float:
     from .body import Gait2de, simulate
     from .loop import ClosedLoop
     from .neural import CPGParams, simulate_cpg
-    from .walking import WalkExperiment, simulate_walk
+    from .studies.walking import WalkExperiment, simulate_walk
 
     def body() -> None:
         for model in (Gait2de(), Gait2de(fixed_trunk=(0.0, 1.0, 0.0))):
@@ -341,7 +341,7 @@ def cmd_warmup(args: argparse.Namespace) -> int:
 
 
 def cmd_bg(args: argparse.Namespace) -> int:
-    from .bg import run_bg_experiment
+    from .studies.bg_validation import run_bg_experiment
 
     out = _out_dir(args.out)
     t0 = time.perf_counter()
@@ -377,7 +377,7 @@ def body_demo(out: Path) -> dict[str, float]:
         "knee_max_rad": float(X[:, 4].max()),
     }
     try:
-        from ._plot import new_figure
+        from .studies.plotting import new_figure
 
         fig, axs = new_figure(2, 1, figsize=(7, 5), sharex=True)
         U = np.array([excitation(tt) for tt in t])

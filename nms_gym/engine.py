@@ -396,8 +396,8 @@ class Engine:
 
     def advance_command(self, command: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
         """:meth:`advance` with every CPG's physical command given directly (n, n_cpg, N_COMMAND), held for the step,
-        instead of an action: a study's constant command (e.g. :func:`nms_gym.walking.simulate_walk`), bit for bit
-        the command it names. The task sees the neutral action (its smoothness term is then 0); impairments still
+        instead of an action: a study's constant command (e.g. :func:`nms_gym.studies.walking.simulate_walk`), bit for
+        bit the command it names. The task sees the neutral action (its smoothness term is then 0); impairments still
         act on the command. Not with an upper controller."""
         if self.upper is not None:
             raise ValueError("command: a physical command bypasses the upper controller; use advance(action)")

@@ -5,7 +5,7 @@ Layers, lowest first (a module may import its own layer and the layers below it,
 =====  ==========================================================================================================
 rank   modules
 =====  ==========================================================================================================
-0      foundation: ``_config``, ``_vmath``, ``_borrow``, ``_structs``, ``_plot``, ``_compile``, ``_limits``,
+0      foundation: ``_config``, ``_vmath``, ``_borrow``, ``_structs``, ``_compile``, ``_limits``,
        ``signals``, ``metrics``, ``gait``
 1      ``body`` (physics), ``neural`` (spinal neurons), ``bg`` (basal ganglia) — none knows the others
 2      ``loop`` (composes body and neural), ``render`` (draws a body) — neither knows the other
@@ -13,8 +13,13 @@ rank   modules
 4      ``upper`` (the basal ganglia between the agent and the CPGs), ``engine`` (composes a task, a loop,
        impairments and an upper controller)
 5      ``envs`` (the Gymnasium adapters over the engine)
-6      the applications: ``evaluation``, ``reproduce``, ``figures``, ``cli``
+6      ``evaluation`` (policies and their evaluation on the envs)
+7      ``studies`` (the paper's experiment, the walking runs, the BG validation: runs of the library)
+8      ``cli`` (the command line, which runs the studies)
 =====  ==========================================================================================================
+
+The library is ranks 0–6: it never imports a study, and no study module is imported by anything but the studies and
+the command line.
 
 A private module ``nms_gym.a._x`` may be imported only from inside ``nms_gym.a``; the top-level private utilities
 (``nms_gym._config`` …) from anywhere in the package. Every import counts, including those inside functions.
@@ -29,7 +34,7 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "nms_gym"
 RANKS = {
-    "_config": 0, "_vmath": 0, "_borrow": 0, "_structs": 0, "_plot": 0, "_compile": 0, "_limits": 0, "signals": 0,
+    "_config": 0, "_vmath": 0, "_borrow": 0, "_structs": 0, "_compile": 0, "_limits": 0, "signals": 0,
     "metrics": 0,
     "gait": 0,
     "body": 1, "neural": 1, "bg": 1,
@@ -37,7 +42,9 @@ RANKS = {
     "impairments": 3, "tasks": 3,
     "upper": 4, "engine": 4,
     "envs": 5,
-    "evaluation": 6, "reproduce": 6, "walking": 6, "figures": 6, "cli": 6,
+    "evaluation": 6,
+    "studies": 7,
+    "cli": 8,
 }  # fmt: skip
 # same rank, must not import each other
 SIBLINGS_APART = ({"body", "neural", "bg"}, {"loop", "render"}, {"impairments", "tasks"})
@@ -135,3 +142,14 @@ def test_no_import_circle():
     for m in GRAPH:
         if m not in state:
             visit(m)
+
+
+def test_the_library_never_imports_a_study():
+    """Ranks 0–6 (and ``nms_gym/__init__.py``) import nothing of ``nms_gym.studies``, at module level or inside a
+    function; the studies are imported only by themselves and the command line."""
+    library = [m for m in MODULES if _top(m) not in ("studies", "cli")]
+    assert "nms_gym" in library and "nms_gym.engine" in library and len(library) > 40
+    for mod in library:
+        bad = [d for d in GRAPH[mod] if d == "nms_gym.studies" or d.startswith("nms_gym.studies.")]
+        assert not bad, f"{mod} (library) imports the studies {bad}"
+    assert any(d.startswith("nms_gym.studies") for d in GRAPH["nms_gym.cli"])  # (the check sees the imports)

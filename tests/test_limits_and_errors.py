@@ -20,8 +20,8 @@ from nms_gym.body import Gait2de, simulate
 from nms_gym.cli import main
 from nms_gym.loop import ClosedLoop
 from nms_gym.neural import CPGParams, simulate_cpg
-from nms_gym.reproduce import HipSwingExperiment
-from nms_gym.walking import WalkExperiment, simulate_walk
+from nms_gym.studies.paper import HipSwingExperiment
+from nms_gym.studies.walking import WalkExperiment, simulate_walk
 
 
 def _zero(t: float) -> np.ndarray:
@@ -221,7 +221,8 @@ def test_an_episode_trace_beyond_the_limit_is_refused_and_grows_geometrically():
     env.reset(seed=0)
     a = np.zeros(env.action_space.shape, dtype=np.float32)
     sizes = set()
-    for _ in range(3000):
-        env.step(a)
-        sizes.add(env.unwrapped.engine.task.kernel_state.trace.shape[1])
+    with pytest.warns(UserWarning, match="past episode_steps = 1000"):  # (stepping on past the registered length)
+        for _ in range(3000):
+            env.step(a)
+            sizes.add(env.unwrapped.engine.task.kernel_state.trace.shape[1])
     assert sorted(sizes) == [1001, 2025, 4049]  # two growths in 3000 steps (one per 1024 steps before)

@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from nms_gym.reproduce import HipSwingExperiment, run_hip_swing
+from nms_gym.studies.paper import HipSwingExperiment, run_hip_swing
 
 SHORT = {"cycle_duration": 20.0, "duration": 40.0, "step_time": 20.0, "probe_duration": 16.0}
 """A shortened schedule (every orbit has settled within 10 s): 20 s limit cycle, step at 20 s of 40, 16 s probes."""

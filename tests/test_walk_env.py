@@ -92,7 +92,7 @@ def test_the_aid_level_is_set_per_episode_and_per_row():
 
 def test_aid_gain_equals_the_network_at_that_level():
     """A row's aid gain a on the network's aid at level 1 is the network's aid at level a (to rounding)."""
-    from nms_gym.walking import WalkExperiment, simulate_walk
+    from nms_gym.studies.walking import WalkExperiment, simulate_walk
 
     run = simulate_walk(WalkExperiment(duration_s=1.0, aid=0.6))  # through the engine: level 1 x gain 0.6
     from nms_gym.loop import ClosedLoop, LoopModifiers

@@ -16,7 +16,7 @@ from nms_gym._config import ConfigError
 from nms_gym.body import layout
 from nms_gym.loop import ClosedLoop, LoopConfig
 from nms_gym.loop.config import LoadSensor, Synapse
-from nms_gym.walking import (
+from nms_gym.studies.walking import (
     WALK_METRIC_NAMES,
     WalkExperiment,
     gait_reference,
@@ -54,7 +54,7 @@ def _phase_lag(a: np.ndarray, b: np.ndarray, dt: float) -> float:
 
 def _heel_strike_lag(run) -> float:
     """Median lag of the left heel strikes behind the right ones in a walk, as a fraction of the median stride."""
-    from nms_gym.walking import _events_after
+    from nms_gym.studies.walking import _events_after
 
     _, ev = _events_after(run)
     r, left = ev.right.heel_strikes, ev.left.heel_strikes
@@ -97,7 +97,7 @@ def test_the_walker_keeps_anti_phase_without_its_left_right_inhibition():
     assert text.count("weight = -2.725") == 2
     path = Path(__import__("tempfile").mkdtemp()) / "walk_no_lr.toml"
     path.write_text(text.replace("weight = -2.725", "weight = 0.0"))
-    from nms_gym.walking import walks
+    from nms_gym.studies.walking import walks
 
     speeds = []
     for net in ("walk", str(path)):
@@ -222,7 +222,7 @@ def walk60():
 
 
 def test_the_packaged_walker_walks_60_s_with_its_aid_and_meets_the_gait_targets(walk60):
-    from nms_gym.walking import walks
+    from nms_gym.studies.walking import walks
 
     run, m = walk60
     assert not run.fell, run.fall_reason
@@ -354,7 +354,7 @@ def test_a_run_without_a_gait_is_not_walking_and_the_lowest_aid_is_searched_down
     """alpha_MLR = 0 deletes the rhythm at pattern formation: the aided body does not fall (the pitch stabiliser and
     the harness hold it) but it does not walk either, and ``walks`` says so. The lowest aid that walks 20 s, of 1.0,
     0.9 and 0.2, is 0.9 (at 0.2 the walker falls within 1.9 s: measured, README)."""
-    from nms_gym.walking import lowest_aid, walks
+    from nms_gym.studies.walking import lowest_aid, walks
 
     still = simulate_walk(WalkExperiment(duration_s=20.0, alpha_mlr=0.0))
     m = walk_metrics(still)
@@ -366,7 +366,7 @@ def test_a_run_without_a_gait_is_not_walking_and_the_lowest_aid_is_searched_down
 def test_stepping_on_the_harness_is_not_walking():
     """The same strides with the hip 10 cm lower (below the harness's 0.88 m rest height on average: the harness
     carries part of the weight) are not walking; the packaged walker's own run is (hip 0.905 m)."""
-    from nms_gym.walking import walks
+    from nms_gym.studies.walking import walks
 
     run = simulate_walk(WalkExperiment(duration_s=20.0))
     m = walk_metrics(run)

@@ -13,9 +13,6 @@ stimulation suppresses the oscillation; the GPi output sets the CPG's descending
 Rates are in spikes/s, times in s. See ``docs/bg/README.md`` for the equations, sources and validation.
 """
 
-from pathlib import Path
-from typing import Any
-
 from nms_gym.bg.circuit import (
     RATE_NAMES,
     BGCircuit,
@@ -40,14 +37,5 @@ __all__ = [
     "equilibrium",
     "linear_stability",
     "mlr_command_from_gpi",
-    "run_bg_experiment",
     "simulate_bg",
 ]
-
-
-def run_bg_experiment(out_dir: str | Path, **kwargs: Any) -> dict[str, Any]:
-    """Run the validation experiment and write figures and ``metrics.json`` into ``out_dir`` (see
-    :func:`nms_gym.bg.experiment.run_bg_experiment`); imported lazily so that ``nms_gym.bg`` needs no matplotlib."""
-    from nms_gym.bg.experiment import run_bg_experiment as _run
-
-    return _run(out_dir, **kwargs)

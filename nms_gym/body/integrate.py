@@ -17,80 +17,20 @@ bit for bit what a single-state run gives.
 **Free body in ground contact ("ROS2-F").** With a free trunk and ground contact, ``J_W`` also holds the ground friction
 in the speed rows, as a damper: −M⁻¹ D_f with D_f = Σ_p d_p j_pᵀ j_p over the 10 contact points p, j_p the ground-x row
 of the point's Jacobian and d_p = max(0, μ F_y,p tanh(z_p)/(2 v0 z_p)), z_p = ẋ_p/(2 v0), the friction's secant damping
-−F_x/ẋ (:func:`nms_gym.body.physics.contact_friction_damping`). Where a point sticks (slip speed ≪ v0) the secant equals
-the slope −∂F_x/∂ẋ to O(z²) (both μ F_y/(2 v0) at ẋ = 0), so that there W holds the Jacobian ∂(dv/dt)/∂v = −M⁻¹ D_f;
-under body weight d_p ≈ 4·10⁴ N s/m, a damper with a time constant of tens of µs on the foot, which explicit speed rows
-get wrong. Where a point slides the slope vanishes but the secant does not (μ F_y over the slip speed), so the friction
-stays implicit when the point decelerates back into stick within a step: with the slope (this module's scheme until the
-walker), the CPG walker's push-off toe slid on at the friction limit μ F_y where the converged solution re-sticks, 0.029
-rad of joint-angle error over 0.3 s at 1 ms; with the secant 0.0079 (the first routing's rows below). ROS2 stays second
-order with any W, so the choice costs no order; it costs some accuracy on runs that do not re-stick (1 ms: the open-loop
-replay 0.0027 → 0.0032 rad over 0.3 s and 0.013 → 0.016 over 0.6 s, standing 0.0011 → 0.0012, the free-trunk hip-swing
-loop of ``tests/test_loop.py`` 0.0012 → 0.0019; the drop unchanged), and it keeps more hard landings finite
-(``research/integrator/landings.py``: 51 of 60 at 1 ms, the slope 35). The arithmetic mean of slope and secant (A/B)
-gave 0.0029 on the replay and 0.0086 on the walker: no better overall. The speed rows of W k = r are then A k_v = M r_v
-with A = M(y_n) + γh D_f(y_n), symmetric positive definite, solved as k_v = r_v − A⁻¹(γh D_f r_v) (M itself is not
-needed): per step the dampings and D_f from the stage-1 evaluation, one more 9 × 9 Cholesky (of A, frozen for the step)
-and, per stage, a matrix-vector product and a triangular-solve pair (:func:`nms_gym.body.kernels.ros2_stage_lanes`).
-Nothing else enters W: on branch ``contact-integrator`` (``research/integrator/README.md``) the normal contact stiffness
-and damping, the joint limits, the joint damping and the kinematic block ∂q̇/∂v = I were each measured to make the held
-swing 2–13× less accurate (a mode moved into W is integrated with ROS2's local error constant 1.37 instead of an
-explicit mode's 1/6), and the friction–normal cross terms to break the drop below (0.12 rad) and the heel strikes. A
-held trunk or a body without ground (:func:`nms_gym.body.kernels.friction_in_w`) keeps the CE-only W, bit for bit and at
-the same cost; ``method="ros2-ce"`` gives the CE-only W to a free body in contact too (the scheme before ROS2-F, for
-comparisons).
+−F_x/ẋ (:func:`nms_gym.body.physics.contact_friction_damping`; it equals the slope −∂F_x/∂ẋ where a point sticks and
+stays non-zero where it slides, so a point decelerating back into stick within a step stays implicit). The speed rows
+of W k = r are A k_v = M r_v with A = M(y_n) + γh D_f(y_n), symmetric positive definite, solved as
+k_v = r_v − A⁻¹(γh D_f r_v): per step one more 9 × 9 Cholesky (frozen for the step) and, per stage, a matrix-vector
+product and a triangular-solve pair. Nothing else enters W. A held trunk or a body without ground
+(:func:`nms_gym.body.kernels.friction_in_w`) keeps the CE-only W, bit for bit and at the same cost; ``method="ros2-ce"``
+gives the CE-only W to a free body in contact too (for comparisons). ROS2 is second order with any W.
 
-Accuracy, max joint-angle error (rad, over q[3:9] and the run's samples) against classical RK4 at 5 µs (which
-agrees with 2.5 µs to ≤ 6·10⁻¹² rad), on the free-body runs of ``tests/data/free_body_reference.npz``
-(``tests/data/make_replay_reference.py``):
-
-================================================  =======  =======  =======  ==========  ======
-run (judged window)                               W        0.25 ms  0.5 ms   **1 ms**    2 ms
-================================================  =======  =======  =======  ==========  ======
-result21 replayed open loop, first 0.3 s          CE only  0.022    0.049    0.087       0.062
-\                                                 ROS2-F   0.00042  0.0012   **0.0032**  0.012
-result21 replay, first 0.6 s (falls after 0.3 s)  CE only  0.91     1.1      1.3         0.29
-\                                                 ROS2-F   0.0013   0.0051   0.016       0.076
-standing, swaying ankle/knee muscles, 1 s         CE only  0.0092   0.041    0.077       0.10
-\                                                 ROS2-F   0.00011  0.00037  **0.0012**  0.0042
-5 cm drop onto the feet, 0.5 s                    CE only  0.0064   0.010    0.023       0.057
-\                                                 ROS2-F   0.00013  0.0005   **0.0018**  0.0067
-the CPG walker (closed loop, walk.toml), 0.3 s    ROS2-F   0.00047  0.0015   **0.0039**  0.014
-its first routing (walk_tuned_v1.json), 0.3 s     ROS2-F   0.00084  0.0024   0.0079      0.021
-\                                                 slope W  —        0.0028   0.029       0.067
-================================================  =======  =======  =======  ==========  ======
-
-The walker's rows: the walking network from result21's first node against the same loop at 0.02 ms (which agrees with
-0.04 ms to 2·10⁻⁵ rad over 0.3 s); "slope W": ROS2-F with the friction's slope instead of its secant (the scheme before
-the walker), whose replay rows were 0.00043 / 0.0010 / 0.0027 / 0.010 over 0.3 s and 0.0011 / 0.0042 / 0.013 / 0.064
-over 0.6 s, standing 8e-5 / 0.0003 / 0.0011 / 0.0041. Over 5 s at 1 ms the walker's largest deviation per second grows,
-0.0049, 0.0064, 0.010, 0.012, 0.023 rad (0.5 ms: ≤ 0.0096; the reference is 2.6·10⁻⁴ rad off 0.04 ms by then), with the
-gait's sensitive phase (``research/walk/accuracy.py``).
-
-ROS2-F is second order on these runs (the CE-only W: first). RK4 needs 0.2 ms for 0.01 rad on the replay. (The CE-only
-0.25 ms column is from the ``contact-integrator`` study; the ROS2-F rows were measured with the secant, the 0.5–2 ms
-replay columns are reproduced by ``benchmarks/bench_body.py`` and the tests.) Cost, one state, one core of the 2-core
-development machine, 1 ms, the replay (feet in contact throughout), kernel alone: 3.6–3.8 µs per step with the CE-only
-W, 4.3–4.6 µs with ROS2-F (+21–25 % over repeated A/B runs; with the secant: CE-only 3.74, ROS2-F 4.62 µs, +24 %;
-``benchmarks/bench_body.py`` section 6; 220× real time); the held swing 2.6–2.7 µs per step (2.6 before ROS2-F; the
-difference is within this shared machine's noise). A free-trunk :class:`~nms_gym.loop.ClosedLoop` gets the same W (same
-stage): from result21's first node, 0.3 s at 1 ms stay within 0.0019 rad of a 50× finer loop (CE-only W: 0.026).
-
-Option measured and not taken, "ROS2-FE" (branch ``contact-integrator``): each state retakes a step whose embedded
-error estimate h (k1 + k2)/2 over the trunk and joint angles exceeds 3·10⁻⁴ rad as two halves, down to h/8. It
-changes nothing on the walking-type runs above at 1 ms (1.03 substeps per step on the replay) and keeps landings at
-2.5–7 m/s finite at 1 ms, where ROS2-F with the friction slope diverged from 2.5 m/s (with the secant, 51 of the 60
-landings of ``research/integrator/landings.py`` stay finite at 1 ms, all failures at ≥ 3.5 m/s downward; the slope:
-35, the CE-only W: 25); it costs +33 % per step for one state and +140–210 %
-in a block of mixed states (each lane its own substep tree, gathered and scattered). Not taken: the target runs
-meet 0.01 rad without it, hard landings are not yet a use case, and it would put per-state control flow into the
-stage the closed loop shares.
-
-Accuracy on the 3 s trunk-held swing (``nms_gym.body.excitations.alternating_hip_swing``; see
-``benchmarks/bench_body.py`` and ``tests/test_body_integrate.py``): the default step ``DEFAULT_DT`` = 1 ms keeps
-every joint angle within 0.0046 rad of a 10× finer reference (2 ms: 0.019 rad), the same (bit for bit) before and
-after ROS2-F. ``method="rk4"`` (classical Runge–Kutta) is available for comparison, with the 0.25 ms step it needs
-(``RK4_DT``) as its default.
+**Contract.** At the default step ``DEFAULT_DT`` = 1 ms every joint angle stays within 0.01 rad of a converged
+reference on the runs of ``tests/test_body_integrate.py`` and ``tests/data/free_body_reference.npz`` (the result21
+replay, standing, a drop, the walker; the trunk-held swing), which pin the figures. ``method="rk4"`` (classical
+Runge–Kutta) is available for comparison, with the 0.25 ms step it needs (``RK4_DT``) as its default. The measured
+accuracy and cost of every scheme tried, and why this one was chosen, are in ``nms_gym/studies/README.md``
+("The integrator").
 """
 
 from __future__ import annotations

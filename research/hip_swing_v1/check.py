@@ -4,7 +4,7 @@
 
 For each faster -> slower step (60 s, step at 30 s): the peak-to-peak hip angle of the last cycle before the step,
 the first complete cycle after it and the last cycle, and the number of hip-velocity sign changes per steady cycle
-(2 = a single-loop orbit as in the paper's Fig. 9; more = extra loops). The metric of nms_gym.reproduce counts a
+(2 = a single-loop orbit as in the paper's Fig. 9; more = extra loops). The metric of nms_gym.studies.paper counts a
 "larger first swing" only if it exceeds both steady swings by more than 0.01 rad.
 """
 

@@ -11,7 +11,7 @@ import tempfile
 from pathlib import Path
 
 from nms_gym.loop import LoopConfig
-from nms_gym.walking import WalkExperiment, simulate_walk, walk_metrics, walks
+from nms_gym.studies.walking import WalkExperiment, simulate_walk, walk_metrics, walks
 
 
 def _with_aid(**changes: float) -> str:

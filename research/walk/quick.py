@@ -4,7 +4,7 @@ import json
 import sys
 import time
 
-from nms_gym.walking import WalkExperiment, simulate_walk, walk_metrics
+from nms_gym.studies.walking import WalkExperiment, simulate_walk, walk_metrics
 
 dur = float(sys.argv[1]) if len(sys.argv) > 1 else 20.0
 net = sys.argv[2] if len(sys.argv) > 2 else "walk"

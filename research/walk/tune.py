@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nms_gym.walking import WalkExperiment, largest_push, simulate_walk, walk_metrics, walks
+from nms_gym.studies.walking import WalkExperiment, largest_push, simulate_walk, walk_metrics, walks
 
 BASE = tomllib.loads(
     Path(

@@ -41,7 +41,7 @@ def render(c: dict[str, np.ndarray]) -> str:
     lines = [
         "# result21's mean joint angles over the gait cycle (rad, gait2de signs: hip + flexion, knee flexion negative,",
         "# ankle + dorsiflexion), 0 .. 100 % from heel strike in 101 points: the reference of `corr_hip`, `corr_knee`,",
-        "# `corr_ankle` in nms_gym.walking. Written by tests/data/make_walk_reference.py from the verified 400-node",
+        "# `corr_ankle` in nms_gym.gait. Written by tests/data/make_walk_reference.py from the verified 400-node",
         "# gait2de walking solution result21 (csu-hmc/2DEKF, 1.1 m/s, stride 1.284 s) [literature].",
         f"n_points = {N_POINTS}",
     ]

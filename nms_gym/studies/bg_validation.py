@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from nms_gym.bg.analysis import (
+from ..bg.analysis import (
     BETA_BAND,
     band_power,
     beta_bursts,
@@ -39,9 +39,9 @@ from nms_gym.bg.analysis import (
     selection_metrics,
     stn_spectrum,
 )
-from nms_gym.bg.circuit import BGCircuit, linear_stability, simulate_bg
-from nms_gym.bg.mlr import mlr_command_from_gpi
-from nms_gym.bg.params import DBS, BGParams, MLRMapParams
+from ..bg.circuit import BGCircuit, linear_stability, simulate_bg
+from ..bg.mlr import mlr_command_from_gpi
+from ..bg.params import DBS, BGParams, MLRMapParams
 
 __all__ = ["BGExperiment", "benchmark_stepper", "run_bg_experiment"]
 
@@ -491,7 +491,7 @@ def _fig_mlr(exp, levels, lo, mlr_cmds, new_figure) -> Any:
 
 
 def _figures(out, exp, runs, spectra, m, t_sw, r_sw, f_dbs, s_dbs, f_low, s_low, sel_runs, mlr_cmds) -> list[Path]:
-    from nms_gym._plot import new_figure
+    from .plotting import new_figure
 
     levels = sorted(exp.dopamine_levels, reverse=True)
     hi, lo = levels[0], levels[-1]

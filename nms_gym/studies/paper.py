@@ -30,12 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ._limits import check_recording
-from .body import layout
-from .loop import ClosedLoop, LoopConfig, LoopTrace
-from .loop.config import PACKAGED_NETWORKS
-from .neural import CPGTrace, MLRCommand, simulate_cpg
-from .signals import cycles, orbit_distance, periods, phase_lag, resample_cycle
+from .._limits import check_recording
+from ..body import layout
+from ..loop import ClosedLoop, LoopConfig, LoopTrace
+from ..loop.config import PACKAGED_NETWORKS
+from ..neural import CPGTrace, MLRCommand, simulate_cpg
+from ..signals import cycles, orbit_distance, periods, phase_lag, resample_cycle
 
 __all__ = ["HipSwingExperiment", "HipSwingResult", "hip_swing_metrics", "run_hip_swing", "write_outputs"]
 
@@ -351,7 +351,7 @@ def write_outputs(result: HipSwingResult, out: str | Path) -> list[Path]:
     }
     doc = {"experiment": asdict(result.experiment), "metrics": result.metrics, "probes": probes}
     (out / "metrics.json").write_text(json.dumps(doc, indent=2) + "\n")
-    from . import figures  # matplotlib is an optional dependency: imported only here
+    from . import paper_figures as figures  # matplotlib is an optional dependency: imported only here
 
     paths = figures.hip_swing_figures(result, out)
     return [out / "metrics.json", *paths]

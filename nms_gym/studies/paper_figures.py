@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from ._plot import new_figure
-from .signals import cycles
+from ..signals import cycles
+from .plotting import new_figure
 
 F_COLOR = "tab:red"  # flexor half-centre / Iliopsoas
 E_COLOR = "tab:blue"  # extensor half-centre / Glutei
@@ -23,7 +23,7 @@ def _fe(ax, t, f, e, ylabel, f_label="F", e_label="E"):
 
 
 def hip_swing_figures(result: Any, out: Path) -> list[Path]:
-    """Write fig5.png … fig9.png of a :class:`nms_gym.reproduce.HipSwingResult` into ``out`` (this module does not
+    """Write fig5.png … fig9.png of a :class:`nms_gym.studies.paper.HipSwingResult` into ``out`` (this module does not
     import the experiment's: the dependency runs one way, reproduce → figures)."""
     exp, cyc, tr, rg = result.experiment, result.cycle, result.trace, result.rg_open_loop
     m = result.metrics

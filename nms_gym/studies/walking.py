@@ -26,14 +26,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ._limits import check_recording
-from .body import layout
-from .body.aid import AidParams, aid_work
-from .body.kernels import NOUT as BODY_NOUT
-from .gait import GaitEvents, GaitRecording, detect_events, gait_metrics, gait_reference
-from .loop import ClosedLoop, LoopConfig
-from .neural import MLRCommand
-from .neural.command import COMMAND
+from .._limits import check_recording
+from ..body import layout
+from ..body.aid import AidParams, aid_work
+from ..body.kernels import NOUT as BODY_NOUT
+from ..gait import GaitEvents, GaitRecording, detect_events, gait_metrics, gait_reference
+from ..loop import ClosedLoop, LoopConfig
+from ..neural import MLRCommand
+from ..neural.command import COMMAND
 
 __all__ = [
     "FALL_HIP_HEIGHT_M",
@@ -204,7 +204,7 @@ class WalkRun:
 
 def _engine(exp: WalkExperiment, cfg: LoopConfig):
     """The engine of one walk: the walking task on ``exp``'s network at its aid level, stepped every ``sample_dt``."""
-    from .engine import Engine, EngineConfig
+    from ..engine import Engine, EngineConfig
 
     level = exp.aid if exp.aid is not None else (0.0 if cfg.aid is None else cfg.aid.aid)  # (checked by config())
     params = {"network": exp.network, "aid": float(level), "initial_noise": 0.0}  # (result21's start exactly)
@@ -361,8 +361,8 @@ def write_walk_figures(run: WalkRun, out: str | Path) -> list[Path]:
     """The walking figures (PNG) in ``out``: a chronophotograph of one stride, joint angles over the gait cycle
     against result21, the ground reaction forces, the MN outputs (excitations) over the cycle against normal EMG
     timing, and a hip phase portrait. Returns the paths written (none that need a stride when there is none)."""
-    from ._plot import new_figure
-    from .gait import normalise_cycles
+    from ..gait import normalise_cycles
+    from .plotting import new_figure
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -460,7 +460,7 @@ def write_walk_gif(run: WalkRun, path: str | Path, seconds: float = 3.0, fps: in
     """An animated GIF of the stick figure over the last ``seconds`` of the walk (needs matplotlib and Pillow)."""
     from matplotlib.animation import FuncAnimation, PillowWriter
 
-    from ._plot import new_figure
+    from .plotting import new_figure
 
     fig, ax = new_figure(1, 1, figsize=(6, 3))
     step = max(1, round(1.0 / (fps * run.experiment.sample_dt)))
