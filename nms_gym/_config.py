@@ -247,7 +247,8 @@ class TomlParams:
 
     * ``from_toml(path, table=None)`` parses a file strictly (unknown keys are errors naming the key; a ``base``
       key derives the file from a sibling, :func:`read_derived_toml`);
-    * ``default()`` is the packaged file's, ``from_package(name)`` another packaged file's (each parsed once);
+    * ``default()`` is the packaged file's (the dataclass defaults without one), ``from_package(name)`` another
+      packaged file's (each parsed once);
     * ``replace(**changes)`` is a validated copy with fields changed (dotted keys reach nested tables; an unknown
       field is an error naming it; the dataclass's own checks run again).
     """
@@ -269,7 +270,13 @@ class TomlParams:
 
     @classmethod
     def default(cls: type[T]) -> T:
-        """The packaged defaults (``_toml``), parsed once."""
+        """The packaged defaults (``_toml``), parsed once; a class without a packaged file: its dataclass defaults."""
+        if not hasattr(cls, "_toml"):
+            try:
+                return cls()
+            except TypeError as exc:
+                raise ConfigError(f"{cls.__name__}: no packaged file (_toml) and not every field has a default "
+                                  f"({exc})") from None  # fmt: skip
         return cls.from_package()  # type: ignore[attr-defined]
 
     @classmethod

@@ -12,25 +12,22 @@ use in their loops into locals once).
 
 Declaring one (at module level, so that its numba type pickles by reference and the kernels that take it cache)::
 
-    @structref.register
-    class LoopStateType(StructType):
-        pass
+    LoopState = struct_class("LoopState", ("y", "t", ...), __name__)
 
-    @declare_struct(LoopStateType)
-    class LoopState(KernelStruct):
-        _fields = ("y", "t", ...)
+which defines and registers the numba type class ``LoopStateType`` in that module too.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+import sys
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any, ClassVar
 
 import numba as nb
 from numba.core import types
 from numba.experimental import structref
 
-__all__ = ["KernelStruct", "StructType", "declare_struct", "kernel_for"]
+__all__ = ["KernelStruct", "StructType", "declare_struct", "kernel_for", "struct_class"]
 
 
 class StructType(types.StructRef):
@@ -107,6 +104,18 @@ def declare_struct(type_class: type[StructType]) -> Callable[[type[KernelStruct]
         return cls
 
     return bind
+
+
+def struct_class(name: str, fields: Sequence[str], module: str, doc: str | None = None) -> type[KernelStruct]:
+    """A :class:`KernelStruct` class ``name`` with ``fields``, declared in ``module`` (pass ``__name__``): its numba
+    type class ``<name>Type`` is registered and set in that module, so that both pickle by reference."""
+    mod = sys.modules[module]
+    type_class = structref.register(type(f"{name}Type", (StructType,), {"__module__": module}))
+    setattr(mod, type_class.__name__, type_class)
+    doc = doc or f"Kernel structure of the fields {', '.join(fields)}."
+    cls = type(name, (KernelStruct,), {"__module__": module, "__qualname__": name, "_fields": tuple(fields),
+                                       "__doc__": doc})  # fmt: skip
+    return declare_struct(type_class)(cls)
 
 
 _CLONES: dict[tuple[int, tuple[type, ...]], Any] = {}

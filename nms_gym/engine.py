@@ -41,7 +41,17 @@ from .body import layout
 from .impairments import ImpairmentTarget, build_impairments
 from .loop import ClosedLoop, LoopModifiers
 from .neural.command import N_COMMAND, write_packed
-from .tasks import NUMERICAL_FAILURE, TASKS, Task, map_actions, task_observe, task_step
+from .tasks import (
+    NUMERICAL_FAILURE,
+    TASKS,
+    Task,
+    check_tables,
+    map_actions,
+    observation_bounds,
+    task_observe,
+    task_step,
+)
+from .tasks.base import write_observation
 from .upper import UPPER_CONTROLLERS, BGController
 
 __all__ = ["MAX_CONTROL_DT", "MAX_SUBSTEPS", "MIN_SUBSTEP", "Engine", "EngineConfig", "RandomPushes"]
@@ -134,17 +144,26 @@ def _commands_in(action, clipped, agent_command, command, group_of_cpg, low, hal
 
 
 @nb.njit(cache=True)
-def _after_loop(ks, st, action, prev_action, steps, terms, code, obs):
-    """``code`` = NUMERICAL_FAILURE where the loop failed, else 0; the task's step kernel (the reward terms and its own
-    codes); the reward, the terms' sum, into the last column of ``terms``; ``prev_action = action``; the observations
-    into ``obs``."""
+def _observe_rows(ks, st, prev_action, obs_raw, info_raw, scale, low, high, obs):
+    """Every row's observation and info values (the task's observe kernel, row by row) into ``obs_raw`` /
+    ``info_raw`` (physical units), and the observations divided by their scales and clipped into ``obs``."""
+    for i in range(obs.shape[0]):
+        task_observe(ks, st, i, prev_action, obs_raw, info_raw)
+        write_observation(obs_raw[i], scale, low, high, obs, i)
+
+
+@nb.njit(cache=True)
+def _after_loop(ks, st, action, prev_action, steps, terms, code, obs_raw, info_raw, scale, low, high, obs):
+    """Row by row: the task's step kernel (its reward terms, and its termination code unless the loop failed, which
+    is NUMERICAL_FAILURE); the reward, the terms' plain sum in their order, into the last column of ``terms``;
+    ``prev_action = action``; then the observations, as :func:`_observe_rows` (its loop, not a call: a cached
+    package kernel is never specialised on a user's task type, see :func:`~nms_gym._structs.kernel_for`)."""
     status = st.status
     n = status.shape[0]
-    for i in range(n):
-        code[i] = NUMERICAL_FAILURE if status[i] > 0 else 0
-    task_step(ks, st, action, prev_action, steps, terms, code)
     nt = terms.shape[1] - 1
-    for i in range(n):  # the reward: the terms' plain sum, in their order (the kernels write the terms only)
+    for i in range(n):
+        c = task_step(ks, st, i, action, prev_action, steps, terms)
+        code[i] = NUMERICAL_FAILURE if status[i] > 0 else c
         total = terms[i, 0]
         for j in range(1, nt):
             total += terms[i, j]
@@ -152,7 +171,9 @@ def _after_loop(ks, st, action, prev_action, steps, terms, code, obs):
     for i in range(n):
         for k in range(action.shape[1]):
             prev_action[i, k] = action[i, k]
-    task_observe(ks, st, prev_action, obs)
+    for i in range(n):
+        task_observe(ks, st, i, prev_action, obs_raw, info_raw)
+        write_observation(obs_raw[i], scale, low, high, obs, i)
 
 
 def _raise_non_finite(action: np.ndarray) -> None:
@@ -269,8 +290,18 @@ class Engine:
         self._terms = np.zeros((n, len(self.task.reward_terms) + 1))  # the terms, then their sum (the reward)
         self._term_views = {k: self._terms[:, j] for j, k in enumerate(self.task.reward_terms)}
         self._max_steps = 0  # the largest step count of any row (grows the task's trace in time)
-        self._after_loop = kernel_for(_after_loop, type(self.task.kernel_state))
-        announce_compilation(self.loop.kernels[n == 1], self._after_loop, _commands_in)
+        task = self.task
+        check_tables(f"task {cfg.task!r}", task.observations, task.infos)
+        self._after_loop = kernel_for(_after_loop, type(task.kernel_state))
+        self._observe_rows = kernel_for(_observe_rows, type(task.kernel_state))
+        announce_compilation(self.loop.kernels[n == 1], self._after_loop, self._observe_rows, _commands_in)
+        scale, low, high = observation_bounds(task.observations)
+        self._obs_bounds = (scale, low.astype(np.float64), high.astype(np.float64))
+        self._obs_raw = np.zeros((n, len(task.observations)))  # physical values (the kernels'), before scaling
+        self._info_raw = np.zeros((n, len(task.infos)))
+        # the task's info entries: (key, raw array, column), observed ones with an info key first
+        self._info_cols = [(o.info, self._obs_raw, k) for k, o in enumerate(task.observations) if o.info] + [
+            (e.name, self._info_raw, k) for k, e in enumerate(task.infos)]  # fmt: skip
         self._upper_obs = up is not None and self.task.upper_inputs is None  # the controller's entries appended
         self.observations = self.task.observations + (up.observations if self._upper_obs else ())
         self._n_task_obs = len(self.task.observations)
@@ -359,7 +390,8 @@ class Engine:
         self.loop.write_commands(self.cmd, self.command)
         self.loop.refresh_outputs(st, rows, self.cmd, self.mods)
         obs = self.obs.copy()  # (a new array: views handed out before the reset keep their values)
-        self.task.observe(st, self.prev_action, obs)
+        self._observe_rows(self.task.kernel_state, st, self.prev_action, self._obs_raw, self._info_raw,
+                           *self._obs_bounds, obs)  # fmt: skip
         if self._upper_obs:
             self.upper.observe(obs[:, self._n_task_obs :])
         self.obs = obs
@@ -494,7 +526,7 @@ class Engine:
             self.task.take_upper_outputs(self.upper.outputs())
         self.task.prepare_step(st)
         self._after_loop(self.task.kernel_state, st, task_action, self.prev_action, self.steps, self._terms, self.code,
-                         self.obs)  # fmt: skip
+                         self._obs_raw, self._info_raw, *self._obs_bounds, self.obs)  # fmt: skip
         if self._upper_obs:
             self.upper.observe(self.obs[:, self._n_task_obs :])
         failed = self.code == NUMERICAL_FAILURE
@@ -537,9 +569,10 @@ class Engine:
         return self.obs
 
     def info(self, terms: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
-        """Per-row info arrays (physical units): the task's entries, time, the commands, the reward terms (if
-        given) and the impairments' state."""
-        info = self.task.info(self.state)
+        """Per-row info arrays (physical units): the task's entries (its tables' info keys, as its observe kernel
+        wrote them for the current states), time, the commands, the reward terms (if given) and the impairments'
+        state."""
+        info = {k: raw[:, j].copy() for k, raw, j in self._info_cols}
         info["time"] = self.state.t.copy()
         info["command"] = self.agent_command.copy()
         info["effective_command"] = self.command.reshape(self.n, -1).copy() if self.loop.n_cpg > 1 else \
@@ -557,7 +590,7 @@ class Engine:
     def info_row(self, row: int, terms: dict[str, np.ndarray] | None = None) -> dict[str, Any]:
         """:meth:`info` of one row (same keys), as Python floats and small arrays: the single env's info, built
         without the per-row arrays (this runs every single-env step)."""
-        info = self.task.info_row(self.state, row)
+        info = {k: raw.item(row, j) for k, raw, j in self._info_cols}
         info["time"] = self.state.t.item(row)
         info["command"] = self.agent_command[row].copy()
         info["effective_command"] = self.command[row].reshape(-1).copy() if self.loop.n_cpg > 1 else \

@@ -10,8 +10,8 @@ import pytest
 import nms_gym
 from nms_gym.envs import DBSEnv, HipSwingEnv, HipSwingV1Env
 from nms_gym.neural.command import COMMAND
-from nms_gym.tasks import dbs
-from nms_gym.tasks.hip_swing import OBSERVATIONS, HipSwingParams
+from nms_gym.tasks import dbs, hip_swing, markdown_info_table, markdown_observation_table
+from nms_gym.tasks.hip_swing import HipSwingParams
 
 SECTIONS = ("Description", "Action Space", "Observation Space", "Rewards", "Starting State", "Episode End",
             "Arguments", "Version History")  # fmt: skip
@@ -75,28 +75,22 @@ def test_action_table_equals_the_command_table(cls):
         assert (_number(low), _number(high)) == (field.low, field.high), (row, field.name)
 
 
-@pytest.mark.parametrize(("cls", "observations"), [(c, OBSERVATIONS) for c in ENVS] + [(DBSEnv, dbs.OBSERVATIONS)])
-def test_observation_table_equals_the_task_spec(cls, observations):
-    doc = cls.__doc__
-    section = _section(doc, "Observation Space")
-    assert f"(({len(observations)},)" in section.replace(" ", "") or f"({len(observations)},)" in section
-    covered = []
-    for index, _what, unit, scale, bounds in _rows(section):
-        a, _, b = index.partition("–")
-        idx = list(range(int(a), int(b or a) + 1))
-        covered += idx
-        units = [u.strip() for u in unit.split(",")]
-        scales = [_number(s.strip()) for s in scale.split(",")]
-        lo, hi = (float(v) for v in bounds.strip("[]").split(","))
-        for k, i in enumerate(idx):
-            entry = observations[i]
-            assert entry.unit == units[min(k, len(units) - 1)] or (len(units) == 2 and entry.unit == units[k % 2]), (
-                index,
-                entry,
-            )
-            assert entry.scale == scales[k % len(scales)], (index, entry)
-            assert (entry.low, entry.high) == (lo, hi), (index, entry)
-    assert covered == list(range(len(observations)))
+@pytest.mark.parametrize(("cls", "task"), [(c, hip_swing) for c in ENVS] + [(DBSEnv, dbs)])
+def test_observation_and_info_tables_are_generated_from_the_task(cls, task):
+    """The docstring's tables are the task's tables (one source): every row of each, in order, and the space's
+    length; the info keys the engine reports are exactly the documented ones."""
+    doc = " ".join(cls.__doc__.split())
+    section = _section(cls.__doc__, "Observation Space")
+    assert f"({len(task.OBSERVATIONS)},)" in section.replace(" ", "")
+    for table in (markdown_observation_table(task.OBSERVATIONS), markdown_info_table(task.OBSERVATIONS, task.INFOS)):
+        assert " ".join(table.split()) in doc
+    keys = [o.info for o in task.OBSERVATIONS if o.info] + [e.name for e in task.INFOS]
+    env = cls()
+    _, info = env.reset(seed=0)
+    upper = env.engine.upper
+    engine_keys = {"time", "command", "effective_command"} | set(upper.info() if upper else ())
+    assert [k for k in info if k not in engine_keys] == keys
+    env.close()
 
 
 @pytest.mark.parametrize("cls", ENVS)

@@ -139,10 +139,11 @@ def test_compiled_observation_and_reward_match_their_numpy_definitions():
         obs, r, _, _, info = env.step(a)
         st, task, j = eng.state, eng.task.kernel_state, eng.task.joints
         fl, ex = eng.task.flexor, eng.task.extensor
+        fmax = [task.fmax_flexor, task.fmax_extensor]
         period = np.where(np.isfinite(task.period_est), task.period_est, 0.0)
         phys = np.concatenate(
             [st.y[:, j], st.y[:, [9 + j[0], 9 + j[1], 9 + j[2]]], st.y[:, 50:54], st.layers[:, 0, 0:4],
-             st.y[:, [34 + fl, 34 + ex]], st.y[:, [18 + fl, 18 + ex]], st.forces[:, [fl, ex]] / task.fmax,
+             st.y[:, [34 + fl, 34 + ex]], st.y[:, [18 + fl, 18 + ex]], st.forces[:, [fl, ex]] / fmax,
              task.target, period[:, None], task.amp_est[:, None], eng.prev_action],
             axis=1,
         )  # fmt: skip

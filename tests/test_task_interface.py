@@ -1,13 +1,15 @@
 """A second task built only from the task interface (``nms_gym.tasks.base``): hold the hip at a target angle.
 
-It is defined here, in the test, to show that a new task needs no change to the engine or to ``nms_gym/envs``: a
-parameter dataclass, a kernel state, two compiled kernels, a :class:`~nms_gym.tasks.Task` subclass and a
-``register_task`` call; the generic adapters then make it a Gymnasium env (single and native vector).
+It is defined here, in the test, to show that a new task needs no change to the engine or to ``nms_gym/envs``, and
+that it is a page of code (a test counts its lines): a parameter dataclass, an observation table, a kernel state, two
+compiled kernels of one row with named columns, a :class:`~nms_gym.tasks.Task` subclass and a ``register_task`` call;
+the generic adapters then make it a Gymnasium env (single and native vector), and its tables make the ``info``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import warnings
 from dataclasses import dataclass
 
@@ -15,120 +17,90 @@ import gymnasium as gym
 import numba as nb
 import numpy as np
 import pytest
-from numba.experimental import structref
 
 from nms_gym._config import TomlParams
-from nms_gym._structs import KernelStruct, StructType, declare_struct
+from nms_gym._structs import struct_class
 from nms_gym.body import layout
 from nms_gym.envs import NmsEnv, NmsVectorEnv
 from nms_gym.loop import CPGCoupling, LoopConfig
-from nms_gym.tasks import (
-    FIRST_TASK_CODE,
-    TASKS,
-    ObsEntry,
-    Task,
-    TaskKernels,
-    observation_bounds,
-    register_task,
-    register_task_kernels,
-)
+from nms_gym.tasks import FIRST_TASK_CODE, TASKS, ObsEntry, Task, TaskKernels, field_index, register_task
 
 
+# --- the task ---------------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class HoldParams(TomlParams):
+class HoldParams(TomlParams):  # (no packaged file: its defaults are the dataclass's)
+    network: str = "hip_swing"  # the network it runs on (Task.loop_config's default reads it)
     target_rad: float = 0.3  # hip angle to hold (rad)
     tolerance_rad: float = 0.35  # |hip - target| beyond this ends the episode ("hip_out_of_range")
     w_error: float = 1.0
-    two_legs: bool = False  # a second CPG on the left hip (to exercise the command modes)
     command_mode: str = "shared"
 
-    @classmethod
-    def default(cls) -> HoldParams:  # no packaged file: the dataclass defaults
-        return cls()
 
-
-@structref.register
-class HoldStateType(StructType):
-    pass
-
-
-@declare_struct(HoldStateType)
-class HoldState(KernelStruct):
-    _fields = ("target", "tolerance", "w", "hip_row", "speed_row")
-
-
-OBS = (
-    ObsEntry("hip_angle", "rad", np.pi, -1.0, 1.0, "hip angle / pi"),
+OBSERVATIONS = (
+    ObsEntry("hip_angle", "rad", np.pi, -1.0, 1.0, "hip angle / pi", info="hip_angle"),
     ObsEntry("hip_speed", "rad/s", 10.0, -5.0, 5.0, "hip angular velocity / 10 rad/s"),
-    ObsEntry("target", "rad", np.pi, -1.0, 1.0, "target hip angle / pi"),
+    ObsEntry("target", "rad", np.pi, -1.0, 1.0, "target hip angle / pi", info="target_rad"),
 )
-_SCALE, _LOW32, _HIGH32 = observation_bounds(OBS)
-_LOW, _HIGH = _LOW32.astype(np.float64), _HIGH32.astype(np.float64)
+OBS, TERM = field_index(OBSERVATIONS), field_index(("reward_error",))
+HoldState = struct_class("HoldState", ("target", "tolerance", "w", "hip"), __name__)
 
 
 @nb.njit(cache=True)
-def _hold_step(ks, st, action, prev_action, steps, terms, code):
-    y = st.y
-    for i in range(y.shape[0]):
-        err = abs(y[i, ks.hip_row] - ks.target[i])
-        terms[i, 0] = -ks.w * err
-        terms[i, 1] = terms[i, 0]
-        if code[i] == 0 and err > ks.tolerance:
-            code[i] = FIRST_TASK_CODE  # Task.terminations[0]
+def _hold_step(ks, st, i, action, prev_action, steps, terms):
+    err = abs(st.y[i, ks.hip] - ks.target[i])
+    terms[i, TERM.reward_error] = -ks.w * err
+    return FIRST_TASK_CODE if err > ks.tolerance else 0  # Task.terminations[0]
 
 
 @nb.njit(cache=True)
-def _hold_observe(ks, st, prev_action, out):
-    y = st.y
-    for i in range(y.shape[0]):
-        vals = (y[i, ks.hip_row], y[i, ks.speed_row], ks.target[i])
-        for k in range(3):
-            out[i, k] = np.float32(min(max(vals[k] / _SCALE[k], _LOW[k]), _HIGH[k]))
+def _hold_observe(ks, st, i, prev_action, obs, info):
+    obs[i, OBS.hip_angle] = st.y[i, ks.hip]
+    obs[i, OBS.hip_speed] = st.y[i, layout.QDOT.start + ks.hip]
+    obs[i, OBS.target] = ks.target[i]
 
 
-register_task_kernels(HoldState, TaskKernels(step=_hold_step, observe=_hold_observe))
-
-
+@register_task
 class HoldHipTask(Task):
     name = "test_hold_hip"
     Params = HoldParams
-    observations = OBS
+    observations = OBSERVATIONS
     reward_terms = ("reward_error",)
     terminations = ("hip_out_of_range",)
-
-    @classmethod
-    def loop_config(cls, params: HoldParams) -> LoopConfig:
-        cfg = LoopConfig.packaged("hip_swing")
-        if params.two_legs:
-            right = cfg.cpgs[0]
-            left = CPGCoupling("L_hip", "L_hip", ("L_Iliopsoas",), ("L_Glutei",), right.params, right.flexor,
-                               right.extensor)  # fmt: skip
-            cfg = dataclasses.replace(cfg, cpgs=(right, left))
-        return cfg
+    kernels = TaskKernels(_hold_step, _hold_observe)
+    kernel_state_class = HoldState
 
     def __init__(self, params, loop, n, control_dt, episode_steps=None):
         super().__init__(params, loop, n, control_dt, episode_steps)
-        hip = layout.dof_index("R_hip")
-        self.kernel_state = HoldState(np.full(n, params.target_rad), params.tolerance_rad, params.w_error, hip,
-                                      layout.QDOT.start + hip)  # fmt: skip
+        self.kernel_state = HoldState(np.zeros(n), params.tolerance_rad, params.w_error, layout.dof_index("R_hip"))
 
     def reset_rows(self, rows, rngs, state):
         for i, rng in zip(rows, rngs, strict=True):
             self.kernel_state.target[i] = self.params.target_rad + rng.uniform(-0.05, 0.05)
 
-    def observe(self, state, prev_action, out):
-        _hold_observe(self.kernel_state, state, prev_action, out)
 
-    def info_row(self, state, row):
-        ks = self.kernel_state
-        return {"hip_angle": state.y.item(row, ks.hip_row), "target_rad": ks.target.item(row)}
+# --- end of the task --------------------------------------------------------------------------------------------
+@register_task
+class TwoLegHoldTask(HoldHipTask):
+    """The same task with a second CPG on the left hip (to exercise the command modes)."""
 
-    def info(self, state):
-        ks = self.kernel_state
-        return {"hip_angle": state.y[:, ks.hip_row].copy(), "target_rad": ks.target.copy()}
+    name = "test_hold_two_legs"
+
+    @classmethod
+    def loop_config(cls, params: HoldParams) -> LoopConfig:
+        cfg = LoopConfig.named(params.network)
+        right = cfg.cpgs[0]
+        left = CPGCoupling("L_hip", "L_hip", ("L_Iliopsoas",), ("L_Glutei",), right.params, right.flexor,
+                           right.extensor)  # fmt: skip
+        return dataclasses.replace(cfg, cpgs=(right, left))
 
 
-register_task(HoldHipTask)
+def test_the_task_is_a_page_of_code():
+    """The task between the markers (parameters, tables, kernel state, kernels, class, registration) is at most 40
+    lines of code, blank and comment lines not counted."""
+    src = inspect.getsource(inspect.getmodule(HoldHipTask))
+    body = src.split("# --- the task ")[1].split("# --- end of the task")[0]
+    code = [ln for ln in body.splitlines()[1:] if ln.strip() and not ln.strip().startswith("#")]
+    assert len(code) <= 40, len(code)
 
 
 def _swing_action(env) -> np.ndarray:
@@ -194,7 +166,7 @@ def test_vector_env_of_the_new_task_equals_single_envs_and_autoresets():
 @pytest.mark.parametrize(("mode", "dim", "groups"), [("shared", 4, [0, 0]), ("per_leg", 8, [0, 1]),
                                                       ("per_joint", 8, [0, 1])])  # fmt: skip
 def test_command_modes_map_the_action_onto_the_cpgs(mode, dim, groups):
-    env = NmsEnv(task_name="test_hold_hip", task={"two_legs": True, "command_mode": mode})
+    env = NmsEnv(task_name="test_hold_two_legs", task={"command_mode": mode})
     eng = env.unwrapped.engine
     assert env.action_space.shape == (dim,) and eng.loop.n_cpg == 2
     assert eng.task.command.group_of_cpg.tolist() == groups
@@ -216,4 +188,6 @@ def test_the_engine_cache_keeps_to_the_package_types():
     env.reset(seed=0)
     env.step(_swing_action(env))
     assert env.unwrapped.engine._after_loop is not E._after_loop
-    assert not any("Hold" in str(sig) for sig in E._after_loop.signatures)
+    assert env.unwrapped.engine._observe_rows is not E._observe_rows
+    for kernel in (E._after_loop, E._observe_rows):
+        assert not any("Hold" in str(sig) for sig in kernel.signatures)

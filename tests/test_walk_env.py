@@ -124,6 +124,7 @@ def test_without_aid_the_fall_is_named_by_its_physical_event():
 def _check_state(eng: Engine) -> str:
     """The termination the task's compiled step gives the engine's current state (the step's check alone)."""
     eng._after_loop(eng.task.kernel_state, eng.state, eng._action, eng.prev_action, eng.steps, eng._terms, eng.code,
+                    eng._obs_raw.copy(), eng._info_raw.copy(), *eng._obs_bounds,
                     np.empty(eng._obs_shape, dtype=np.float32))  # fmt: skip
     return eng.reasons[eng.code[0]]
 

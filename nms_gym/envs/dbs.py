@@ -6,7 +6,10 @@ of :mod:`nms_gym.envs.adapters` over the engine and the task :mod:`nms_gym.tasks
 
 from __future__ import annotations
 
+from ..tasks import markdown_info_table, markdown_observation_table
+from ..tasks.dbs import INFOS, OBSERVATIONS
 from .adapters import NmsEnv, NmsVectorEnv
+from .hip_swing import indented
 
 __all__ = ["DBSEnv", "DBSVectorEnv"]
 
@@ -46,19 +49,15 @@ class DBSEnv(NmsEnv):
     ``Box(low, high, (32,), float32)`` with finite bounds; each entry a physical quantity divided by a fixed scale and
     clipped. What an implanted sensing stimulator and the limb give — an electrode, not the population rates:
 
-    | index | observation | physical unit | scale | bounds |
-    |---|---|---|---|---|
-    | 0 | hip angle (+ = flexion) | rad | π | [-1, 1] |
-    | 1 | hip angular velocity | rad/s | 10 | [-5, 5] |
-    | 2 | hip peak-to-peak over its last period | rad | 1 | [0, 2] |
-    | 3 | RMS of the electrode's band-passed signal over the window | spikes/s | 10 | [0, 5] |
-    | 4–29 | the electrode window: 26 band-passed samples, 10 ms apart, oldest first, the newest 20 ms old | spikes/s | 10 | [-5, 5] |
-    | 30–31 | previous normalised action | 1 | 1 | [-1, 1] |
+<<OBS_TABLE>>
 
     The electrode signal is the channel-mean STN somatic rate, held for 2 ms from each pulse (artefact blanking,
     sample and hold) and band-passed 13–30 Hz; the window (260 ms) ends one control period (the sensing latency)
-    before the observation (``nms_gym/upper/bg.toml``). ``nms_gym.tasks.dbs.OBSERVATIONS`` is the machine-readable
-    form of this table (a test checks the two agree).
+    before the observation (``nms_gym/upper/bg.toml``). The table is generated from
+    ``nms_gym.tasks.dbs.OBSERVATIONS``. ``info`` (physical units) holds, besides ``time``, ``command``,
+    ``effective_command``, the reward terms and the circuit's outputs (``nms_gym.upper``):
+
+<<INFO_TABLE>>
 
     ## Rewards
     The sum, in this order, of (weights from ``nms_gym/tasks/dbs.toml`` or ``task=``; each term is in ``info``):
@@ -104,6 +103,10 @@ class DBSEnv(NmsEnv):
     """
 
     task_name = "dbs"
+
+
+DBSEnv.__doc__ = DBSEnv.__doc__.replace("<<OBS_TABLE>>", indented(markdown_observation_table(OBSERVATIONS))).replace(
+    "<<INFO_TABLE>>", indented(markdown_info_table(OBSERVATIONS, INFOS)))  # fmt: skip
 
 
 class DBSVectorEnv(NmsVectorEnv):

@@ -8,6 +8,8 @@ the engine and the task :mod:`nms_gym.tasks.hip_swing`.
 
 from __future__ import annotations
 
+from ..tasks import markdown_info_table, markdown_observation_table
+from ..tasks.hip_swing import INFOS, OBSERVATIONS
 from .adapters import NmsEnv, NmsVectorEnv
 
 __all__ = ["HipSwingEnv", "HipSwingV1Env", "HipSwingV1VectorEnv", "HipSwingVectorEnv"]
@@ -34,20 +36,11 @@ _TEMPLATE = r"""<<TITLE>>
     ``Box(low, high, (28,), float32)`` with finite bounds; each entry is a physical quantity divided by a fixed
     scale and clipped. Signs: hip + = flexion, knee + = hyperextension (flexion negative), ankle + = dorsiflexion.
 
-    | index | observation | physical unit | scale | bounds |
-    |---|---|---|---|---|
-    | 0–2 | hip, knee, ankle angle of the driven leg | rad | π | [-1, 1] |
-    | 3–5 | their angular velocities | rad/s | 10 | [-5, 5] |
-    | 6–9 | RG states V_F, q_F, V_E, q_E | 1 | 10, 100, 10, 100 | [-3, 3] |
-    | 10–13 | PF_F, PF_E, MN_F, MN_E | 1 | 1 | [0, 1] |
-    | 14–15 | active state of Iliopsoas, Glutei | 1 | 1 | [0, 1] |
-    | 16–17 | CE length of Iliopsoas, Glutei | Lceopt | 1 | [0, 3] |
-    | 18–19 | muscle force of Iliopsoas, Glutei | Fmax | 1 | [-0.1, 2] |
-    | 20–21 | target period, target peak-to-peak amplitude | s, rad | 2, 1 | [0, 2] |
-    | 22–23 | current period estimate (0 while unknown), amplitude estimate | s, rad | 2, 1 | [0, 2] |
-    | 24–27 | previous normalised action | 1 | 1 | [-1, 1] |
+<<OBS_TABLE>>
 
-    ``nms_gym.tasks.hip_swing.OBSERVATIONS`` is the machine-readable form of this table (a test checks the two agree).
+    ``info`` (physical units) holds, besides ``time``, ``command``, ``effective_command`` and the reward terms:
+
+<<INFO_TABLE>>
 
     ## Rewards
     The sum, in this order, of (weights from ``nms_gym/tasks/<<TASK_FILE>>.toml`` or ``task=``; each term is in
@@ -99,9 +92,17 @@ _DESCRIPTION_TAIL = """    Neural and body states are integrated together by one
 """
 
 
+def indented(table: str) -> str:
+    """A Markdown table indented as a docstring's section body."""
+    return "\n".join("    " + line for line in table.splitlines())
+
+
 def _doc(title: str, task_file: str, description: str, history: str) -> str:
-    """One env's docstring: the shared sections with its own title, task file, description and version history."""
+    """One env's docstring: the shared sections with its own title, task file, description and version history, the
+    observation and info tables generated from the task's (``nms_gym.tasks.hip_swing``)."""
     text = _TEMPLATE.replace("<<TITLE>>", title).replace("<<TASK_FILE>>", task_file)
+    text = text.replace("<<OBS_TABLE>>", indented(markdown_observation_table(OBSERVATIONS)))
+    text = text.replace("<<INFO_TABLE>>", indented(markdown_info_table(OBSERVATIONS, INFOS)))
     text = text.replace("<<DESCRIPTION>>", _DESCRIPTION_HEAD + description + _DESCRIPTION_TAIL)
     return text.replace("<<VERSION_HISTORY>>", history)
 

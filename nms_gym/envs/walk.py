@@ -12,9 +12,10 @@ from typing import Any
 
 from ..engine import RandomPushes
 from ..neural.command import COMMAND
-from ..tasks import COMMAND_MODES, markdown_observation_table
-from ..tasks.walk import EPISODE_METRIC_NAMES, REWARD_TERMS, TERMINATIONS, WalkParams, walk_observations
+from ..tasks import COMMAND_MODES, markdown_info_table, markdown_observation_table
+from ..tasks.walk import EPISODE_METRIC_NAMES, INFOS, REWARD_TERMS, TERMINATIONS, WalkParams, walk_observations
 from .adapters import NmsEnv, NmsVectorEnv
+from .hip_swing import indented
 
 __all__ = ["WalkEnv", "WalkVectorEnv"]
 
@@ -106,7 +107,8 @@ def _doc() -> str:
     p = WalkParams.default()
     cpgs = ("R_hip", "R_knee", "R_ankle", "L_hip", "L_knee", "L_ankle")
     obs = walk_observations(cpgs, tuple(f.name for f in COMMAND))
-    table = "\n".join("    " + line for line in markdown_observation_table(obs).splitlines())
+    table = indented(markdown_observation_table(obs))
+    info_table = indented(markdown_info_table(obs, INFOS))
     terms = ", ".join(f"``{t}``" for t in REWARD_TERMS)
     ends = ", ".join(f"``{t}``" for t in TERMINATIONS)
     metrics = ", ".join(f"``clinical_{m}``" for m in EPISODE_METRIC_NAMES)
@@ -139,6 +141,10 @@ def _doc() -> str:
     entries are one per action entry):
 
 {table}
+
+    ``info`` (physical units) holds, besides ``time``, ``command``, ``effective_command`` and the reward terms:
+
+{info_table}
 
     ## Rewards
     The sum, in this order, of {terms} (weights from ``nms_gym/tasks/walk.toml`` or ``task=``; each in ``info``):

@@ -24,10 +24,14 @@ from .base import (
     FIRST_TASK_CODE,
     NUMERICAL_FAILURE,
     CommandMap,
+    InfoEntry,
     ObsEntry,
     Task,
     TaskKernels,
+    check_tables,
+    field_index,
     map_actions,
+    markdown_info_table,
     markdown_observation_table,
     observation_bounds,
     register_task_kernels,
@@ -44,11 +48,17 @@ TASKS: dict[str, type[Task]] = {}
 
 
 def register_task(cls: type[Task]) -> type[Task]:
-    """Register a :class:`Task` subclass under its ``name`` (usable as a class decorator)."""
+    """Register a :class:`Task` subclass under its ``name`` (usable as a class decorator), and its ``kernels`` for its
+    ``kernel_state_class`` (:func:`register_task_kernels`); its class-level tables are checked for duplicates."""
     if not (isinstance(cls, type) and issubclass(cls, Task)):
         raise TypeError(f"register_task: expected a Task subclass, got {cls!r}")
     if not getattr(cls, "name", ""):
         raise ValueError(f"register_task: {cls.__name__} has no name")
+    for attr in ("kernels", "kernel_state_class"):
+        if not hasattr(cls, attr):
+            raise ValueError(f"register_task: {cls.__name__} has no {attr} (see nms_gym.tasks.base)")
+    check_tables(cls.__name__, getattr(cls, "observations", ()), cls.infos)
+    register_task_kernels(cls.kernel_state_class, cls.kernels)
     TASKS[cls.name] = cls
     return cls
 
@@ -69,12 +79,16 @@ __all__ = [
     "HipSwingParams",
     "HipSwingTask",
     "HipSwingV1Task",
+    "InfoEntry",
     "ObsEntry",
     "Task",
     "TaskKernels",
     "WalkParams",
     "WalkTask",
+    "check_tables",
+    "field_index",
     "map_actions",
+    "markdown_info_table",
     "markdown_observation_table",
     "observation_bounds",
     "register_task",

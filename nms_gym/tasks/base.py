@@ -7,26 +7,31 @@ its parameters in ``<name>.toml`` beside it) with:
 * a frozen parameter dataclass (``Task.Params``), parsed strictly from the TOML (unknown keys are errors);
 * its network (:meth:`Task.loop_config`): the CPG table and body options it runs on;
 * its observation table (``Task.observations``, a tuple of :class:`ObsEntry`: physical quantity / scale, clipped to
-  finite bounds) and a compiled gather kernel;
+  finite bounds) and its info table (``Task.infos``, :class:`InfoEntry`: quantities that ``info`` reports but the
+  agent does not observe); an observation with an ``info`` key is reported in ``info`` too. The two tables are the
+  only description of both: the env docstrings' tables (:func:`markdown_observation_table`), the kernel's column
+  names (:func:`field_index`) and the ``info`` keys all come from them;
 * its command mode (:class:`CommandMap`: one shared command, one per leg or one per joint);
 * its reset draws (:meth:`Task.reset_rows`: initial-state perturbations, targets), from the row's generator only;
-* its reward terms (``Task.reward_terms``; the reward is their plain sum, in that order) and termination reasons
-  (``Task.terminations``), written by a compiled step kernel;
-* its info keys (:meth:`Task.info_row`, :meth:`Task.info`) and episode metrics (:meth:`Task.episode_metrics`).
+* its reward terms (``Task.reward_terms``; the engine sums them, in that order, into the reward) and termination
+  reasons (``Task.terminations``);
+* its episode metrics (:meth:`Task.episode_metrics`).
 
-**Compiled hooks.** A task keeps its per-row arrays in a :class:`~nms_gym._structs.KernelStruct` (its *kernel state*)
-and registers, for that class, a :class:`TaskKernels` bundle with :func:`register_task_kernels`. The engine's
-compiled step then calls :func:`task_step` and :func:`task_observe` on the kernel state; numba resolves them to the
-task's kernels at compile time (``numba.extending.overload``), so the engine is never edited for a new task:
+**Compiled hooks.** A task keeps its per-row arrays in a :class:`~nms_gym._structs.KernelStruct` (its *kernel state*:
+:func:`kernel_state_class` declares one) and names, in ``Task.kernels``, a :class:`TaskKernels` pair of compiled
+functions of **one row**; the engine loops over the rows and calls them (:func:`task_step`, :func:`task_observe`,
+resolved to the task's kernels at compile time by ``numba.extending.overload``, so the engine is never edited for a
+new task):
 
-* ``step(ks, st, action, prev_action, steps, terms, code)``: after the closed loop advanced one control step —
-  ``st`` the :class:`~nms_gym.loop.LoopState` (``st.t`` the time at the end of the step), ``action`` /
+* ``step(ks, st, i, action, prev_action, steps, terms) -> code``: row ``i`` after the closed loop advanced one control
+  step — ``st`` the :class:`~nms_gym.loop.LoopState` (``st.t[i]`` the time at the end of the step), ``action`` /
   ``prev_action`` (n, A) the clipped normalised actions of this and the previous step, ``steps`` (n,) the step count
-  including this step — write the reward terms into ``terms[:, :n_terms]`` (the engine writes their sum, the
-  reward, into ``terms[:, n_terms]``), and, for rows whose ``code`` is 0, the task's termination code (0 none,
-  ``FIRST_TASK_CODE + k`` for
-  ``Task.terminations[k]``);
-* ``observe(ks, st, prev_action, out)``: the (n, n_obs) float32 observations.
+  including this step — writes its reward terms into ``terms[i, TERM.<term>]`` (``TERM =
+  field_index(reward_terms)``) and returns the task's termination code: 0 none, ``FIRST_TASK_CODE + k`` for
+  ``Task.terminations[k]``;
+* ``observe(ks, st, i, prev_action, obs, info)``: writes row ``i``'s physical values: ``obs[i, OBS.<name>]`` (``OBS =
+  field_index(observations)``) and ``info[i, INFO.<name>]`` (``INFO = field_index(infos)``). The engine divides the
+  observations by their scales and clips them (:func:`write_observation`), and reads ``info`` from both arrays.
 
 Termination code 1 (:data:`NUMERICAL_FAILURE`) is the engine's: the state became non-finite.
 """
@@ -34,6 +39,7 @@ Termination code 1 (:data:`NUMERICAL_FAILURE`) is the engine's: the state became
 from __future__ import annotations
 
 import abc
+import collections
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -54,9 +60,13 @@ __all__ = [
     "NUMERICAL_FAILURE",
     "ActionField",
     "CommandMap",
+    "InfoEntry",
     "ObsEntry",
     "Task",
     "TaskKernels",
+    "check_tables",
+    "field_index",
+    "markdown_info_table",
     "markdown_observation_table",
     "observation_bounds",
     "register_task_kernels",
@@ -83,6 +93,7 @@ class ObsEntry:
         low: lower bound of the observation (normalised).
         high: upper bound (normalised).
         description: what it is (docs).
+        info: the ``info`` key under which its physical value (before scaling and clipping) is reported, or None.
     """
 
     name: str
@@ -91,12 +102,44 @@ class ObsEntry:
     low: float
     high: float
     description: str
+    info: str | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.scale) and self.scale > 0):
             raise ValueError(f"ObsEntry {self.name}: scale must be a positive finite number, got {self.scale!r}")
         if not (math.isfinite(self.low) and math.isfinite(self.high) and self.low < self.high):
             raise ValueError(f"ObsEntry {self.name}: expected finite low < high, got [{self.low}, {self.high}]")
+
+
+@dataclass(frozen=True)
+class InfoEntry:
+    """One quantity that ``info`` reports (physical units) and the agent does not observe.
+
+    Attributes:
+        name: the ``info`` key.
+        unit: its unit.
+        description: what it is (docs).
+    """
+
+    name: str
+    unit: str
+    description: str
+
+
+def field_index(entries: Sequence[ObsEntry | InfoEntry | str]) -> tuple:
+    """The column of each entry by name: a namedtuple of ints (``OBS.hip_angle == 0``, …), which compiled kernels read
+    as constants (``obs[i, OBS.hip_angle] = …``)."""
+    names = [e if isinstance(e, str) else e.name for e in entries]
+    return collections.namedtuple("Fields", names)(*range(len(names)))
+
+
+def check_tables(owner: str, observations: Sequence[ObsEntry], infos: Sequence[InfoEntry]) -> None:
+    """Every observation name and info key is unique (a clear error naming the duplicate otherwise)."""
+    for what, names in (("observation", [o.name for o in observations]),
+                        ("info key", [o.info for o in observations if o.info] + [e.name for e in infos])):  # fmt: skip
+        dup = sorted({k for k in names if names.count(k) > 1})
+        if dup:
+            raise ValueError(f"{owner}: {what}(s) {dup} appear more than once in the tables")
 
 
 @nb.njit(cache=True)
@@ -137,12 +180,24 @@ def observation_bounds(entries: Sequence[ObsEntry]) -> tuple[np.ndarray, np.ndar
 
 
 def markdown_observation_table(entries: Sequence[ObsEntry]) -> str:
-    """The observation table in Markdown (for docs)."""
-    lines = ["| index | observation | physical unit | scale | bounds |", "|---|---|---|---|---|"]
+    """The observation table in Markdown (the env docstrings'), one row per entry."""
+    lines = ["| index | observation | physical unit | scale | bounds | info key |", "|---|---|---|---|---|---|"]
     lines += [
-        f"| {i} | {o.name} — {o.description} | {o.unit} | {o.scale:g} | [{o.low:g}, {o.high:g}] |"
+        f"| {i} | {o.name} — {o.description} | {o.unit} | {'π' if o.scale == math.pi else f'{o.scale:g}'} | "
+        f"[{o.low:g}, {o.high:g}] | "
+        f"{'``' + o.info + '``' if o.info else ''} |"
         for i, o in enumerate(entries)
     ]
+    return "\n".join(lines)
+
+
+def markdown_info_table(observations: Sequence[ObsEntry], infos: Sequence[InfoEntry]) -> str:
+    """The task's ``info`` entries in Markdown (physical units): the observed ones with an ``info`` key, then the
+    info-only ones."""
+    lines = ["| key | unit | what |", "|---|---|---|"]
+    lines += [f"| ``{o.info}`` | {o.unit} | {o.description.split(' / ')[0]} (observation ``{o.name}``, unscaled) |"
+              for o in observations if o.info]  # fmt: skip
+    lines += [f"| ``{e.name}`` | {e.unit} | {e.description} |" for e in infos]
     return "\n".join(lines)
 
 
@@ -239,7 +294,7 @@ class CommandMap:
 
 # ---- compiled hooks ------------------------------------------------------------------------------------------------
 class TaskKernels(NamedTuple):
-    """A task's compiled step and observation kernels (signatures in the module docstring)."""
+    """A task's compiled step and observation kernels of one row (signatures in the module docstring)."""
 
     step: Callable[..., Any]
     observe: Callable[..., Any]
@@ -250,7 +305,8 @@ _KERNELS: dict[type, TaskKernels] = {}
 
 def register_task_kernels(state_class: type[KernelStruct], kernels: TaskKernels) -> None:
     """Register the kernels called on kernel states of the :class:`~nms_gym._structs.KernelStruct` class
-    ``state_class``."""
+    ``state_class`` (:func:`~nms_gym.tasks.register_task` does it for a task's ``kernel_state_class`` and
+    ``kernels``)."""
     if not (isinstance(state_class, type) and issubclass(state_class, KernelStruct)):
         raise TypeError(f"state_class: expected a KernelStruct class, got {state_class!r}")
     if not isinstance(kernels, TaskKernels):
@@ -262,40 +318,40 @@ def _kernels_of(ks: types.Type) -> TaskKernels | None:
     return _KERNELS.get(type(ks)) if isinstance(ks, types.StructRef) else None
 
 
-def task_step(ks, st, action, prev_action, steps, terms, code):  # pragma: no cover
-    """The task's step kernel (compiled code only; see the module docstring)."""
+def task_step(ks, st, i, action, prev_action, steps, terms):  # pragma: no cover
+    """The task's step kernel of row ``i`` (compiled code only; see the module docstring)."""
     raise NotImplementedError("task_step is callable from compiled code only")
 
 
-def task_observe(ks, st, prev_action, out):  # pragma: no cover
-    """The task's observation kernel (compiled code only)."""
+def task_observe(ks, st, i, prev_action, obs, info):  # pragma: no cover
+    """The task's observation kernel of row ``i`` (compiled code only)."""
     raise NotImplementedError("task_observe is callable from compiled code only")
 
 
 # (compiled as calls: numba 0.68 mis-compiles inline="always" overloads nested in inlined code; see
 # nms_gym.body.interface)
 @overload(task_step)
-def _ov_task_step(ks, st, action, prev_action, steps, terms, code):
+def _ov_task_step(ks, st, i, action, prev_action, steps, terms):
     k = _kernels_of(ks)
     if k is None:
         return None
     fn = k.step
 
-    def impl(ks, st, action, prev_action, steps, terms, code):
-        fn(ks, st, action, prev_action, steps, terms, code)
+    def impl(ks, st, i, action, prev_action, steps, terms):
+        return fn(ks, st, i, action, prev_action, steps, terms)
 
     return impl
 
 
 @overload(task_observe)
-def _ov_task_observe(ks, st, prev_action, out):
+def _ov_task_observe(ks, st, i, prev_action, obs, info):
     k = _kernels_of(ks)
     if k is None:
         return None
     fn = k.observe
 
-    def impl(ks, st, prev_action, out):
-        fn(ks, st, prev_action, out)
+    def impl(ks, st, i, prev_action, obs, info):
+        fn(ks, st, i, prev_action, obs, info)
 
     return impl
 
@@ -309,8 +365,11 @@ class Task(abc.ABC):
         Params: the frozen parameter dataclass (a :class:`~nms_gym._config.TomlParams`): ``params.replace(**changes)``
             returns a validated copy (unknown keys are errors naming the key). :meth:`default_params` gives the
             task's defaults (by default ``Params.default()``, its packaged TOML).
-        observations: the observation table.
+        observations: the observation table (an instance may set its own, e.g. one sized by its network).
+        infos: the info-only table (default none).
         reward_terms: the reward terms' names (also their ``info`` keys), in summation order.
+        kernels: the compiled step and observation kernels of one row (:class:`TaskKernels`), registered for the
+            class of the instances' ``kernel_state`` by :func:`~nms_gym.tasks.register_task`.
         terminations: the task's own termination reasons (``info["termination"]`` names them).
         upper_controller: the upper controller the task needs (e.g. ``"bg"`` for deep-brain stimulation), or None
             (any: the env's ``upper_controller`` argument chooses; see :mod:`nms_gym.upper`).
@@ -328,14 +387,18 @@ class Task(abc.ABC):
         episode_steps: the expected episode length in control steps (None = unknown), e.g. to size traces.
 
     Attributes set here: ``params``, ``loop``, ``n``, ``control_dt``, ``command`` (the :class:`CommandMap`),
-    ``kernel_state`` (the NamedTuple the compiled hooks receive; its arrays are updated in place, never rebound).
+    ``kernel_state`` (the :class:`~nms_gym._structs.KernelStruct` the compiled hooks receive, of the class
+    ``kernel_state_class``; its arrays are updated in place, never rebound).
     """
 
     name: ClassVar[str]
     Params: ClassVar[type]
     observations: ClassVar[tuple[ObsEntry, ...]]
+    infos: ClassVar[tuple[InfoEntry, ...]] = ()
     reward_terms: ClassVar[tuple[str, ...]]
     terminations: ClassVar[tuple[str, ...]] = ()
+    kernels: ClassVar[TaskKernels]
+    kernel_state_class: ClassVar[type[KernelStruct]]
     upper_controller: ClassVar[str | None] = None
     upper_inputs: ClassVar[str | None] = None
 
@@ -346,7 +409,7 @@ class Task(abc.ABC):
         self.control_dt = control_dt
         self.episode_steps = episode_steps
         self.command = CommandMap(self.command_mode(), loop)
-        self.kernel_state: tuple = ()
+        self.kernel_state: Any = None
 
     # -- what the engine asks before building the loop --------------------------------------------------------------
     @classmethod
@@ -355,9 +418,10 @@ class Task(abc.ABC):
         return cls.Params.default()
 
     @classmethod
-    @abc.abstractmethod
     def loop_config(cls, params: Any) -> LoopConfig:
-        """The network (CPG table, body options) the task runs on."""
+        """The network (CPG table, body options) the task runs on: by default the one its parameters name
+        (``params.network``, :meth:`~nms_gym.loop.LoopConfig.named`)."""
+        return LoopConfig.named(params.network)
 
     def command_mode(self) -> str:
         """The :class:`CommandMap` mode (default ``"shared"``; tasks with a ``command_mode`` parameter use it)."""
@@ -376,10 +440,6 @@ class Task(abc.ABC):
         """Called before a step whose largest step count, ``max_steps``, exceeds :attr:`step_capacity` (e.g. to
         grow a trace in time, and raise the capacity); default nothing."""
 
-    @abc.abstractmethod
-    def observe(self, state: LoopState, prev_action: np.ndarray, out: np.ndarray) -> None:
-        """Write the (n, n_obs) float32 observations into ``out`` (calls the compiled observe kernel)."""
-
     def prepare_step(self, state: LoopState) -> None:  # noqa: B027 (an optional hook: not abstract)
         """Called after the loop's control step, before the step kernel (e.g. to evaluate per-row quantities in the
         loop's threads); default nothing."""
@@ -396,14 +456,6 @@ class Task(abc.ABC):
     def take_upper_outputs(self, outputs: dict[str, np.ndarray]) -> None:  # noqa: B027 (optional hook)
         """Called each control step before the task's step kernel with the upper controller's outputs (arrays with a
         leading axis n, e.g. the BG's ``beta_power``), for tasks that score them; default nothing."""
-
-    @abc.abstractmethod
-    def info_row(self, state: LoopState, row: int) -> dict[str, Any]:
-        """The task's info entries of one row (Python scalars or small arrays)."""
-
-    @abc.abstractmethod
-    def info(self, state: LoopState) -> dict[str, np.ndarray]:
-        """The task's info entries of every row (arrays with a leading axis n; same keys as :meth:`info_row`)."""
 
     def episode_metrics(self, row: int, steps: int) -> dict[str, float]:
         """Metrics of ``row``'s episode so far (``steps`` control steps), put in the last info as ``clinical_*``;

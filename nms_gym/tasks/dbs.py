@@ -32,18 +32,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numba as nb
 import numpy as np
-from numba.experimental import structref
 
 from .._config import ConfigError, TomlParams
-from .._structs import KernelStruct, StructType, declare_struct
+from .._structs import struct_class
 from ..body import layout
 from ..loop import LoopConfig, LoopState
 from ._swing import grown_trace, held_trunk_network, reset_swing, swing_arrays, trace_metrics, update_swing
-from .base import ObsEntry, Task, TaskKernels, observation_bounds, register_task_kernels, write_observation
+from .base import InfoEntry, ObsEntry, Task, TaskKernels, field_index
 
 __all__ = ["DBSParams", "DBSTask"]
 
@@ -94,101 +92,88 @@ class DBSParams(TomlParams):
 N_LFP = 26
 """Samples of the electrode window in the observation (``nms_gym/upper/bg.toml``: 260 ms at 10 ms spacing)."""
 OBSERVATIONS: tuple[ObsEntry, ...] = (
-    ObsEntry("hip_angle", "rad", np.pi, -1.0, 1.0, "driven hip angle / pi (+ = flexion)"),
+    ObsEntry("hip_angle", "rad", np.pi, -1.0, 1.0, "driven hip angle / pi (+ = flexion)", info="hip_angle"),
     ObsEntry("hip_speed", "rad/s", 10.0, -5.0, 5.0, "hip angular velocity / 10 rad/s"),
-    ObsEntry("amplitude_estimate", "rad", 1.0, 0.0, 2.0, "hip peak-to-peak over the last period / 1 rad"),
+    ObsEntry("amplitude_estimate", "rad", 1.0, 0.0, 2.0, "hip peak-to-peak over the last period / 1 rad",
+             info="amplitude_estimate_rad"),
     ObsEntry("lfp_beta_rms", "spikes/s", 10.0, 0.0, 5.0,
-             "RMS of the electrode's band-passed STN signal over the window / 10"),
+             "RMS of the electrode's band-passed STN signal over the window / 10", info="lfp_beta_rms"),
     *(ObsEntry(f"lfp_{k}", "spikes/s", 10.0, -5.0, 5.0,
                f"electrode sample {k} of {N_LFP} (oldest first, 10 ms apart, newest 20 ms old) / 10")
       for k in range(N_LFP)),
     ObsEntry("prev_dbs_amplitude", "1", 1.0, -1.0, 1.0, "previous normalised action: stimulation amplitude"),
     ObsEntry("prev_dbs_frequency", "1", 1.0, -1.0, 1.0, "previous normalised action: stimulation frequency"),
 )  # fmt: skip
-# columns of the kernel state's ``bg`` array (the circuit's outputs this step)
-BG_BETA_RMS = 0  # spikes/s, the electrode's online beta RMS now (the reward's)
-BG_LFP_RMS = 1  # spikes/s, RMS of the electrode window (the observation's, behind the latency)
-BG_AMPLITUDE = 2  # 1, stimulation amplitude
-BG_FREQUENCY = 3  # Hz, pulse frequency
-N_BG = 4
+INFOS: tuple[InfoEntry, ...] = (
+    InfoEntry("beta_rms", "spikes/s", "the electrode's online beta RMS now (the reward's, no latency)"),
+    InfoEntry("stimulation_energy", "1", "this step's amplitude² · frequency / energy_ref_hz (the reward's)"),
+)
 REWARD_TERMS = ("reward_beta", "reward_energy", "reward_movement")
-_OBS_SCALE, _OBS_LOW32, _OBS_HIGH32 = observation_bounds(OBSERVATIONS)
-_OBS_LOW = _OBS_LOW32.astype(np.float64)
-_OBS_HIGH = _OBS_HIGH32.astype(np.float64)
+OBS = field_index(OBSERVATIONS)  # the kernels' column names
+INFO = field_index(INFOS)
+TERM = field_index(REWARD_TERMS)
+SUMS = field_index(("beta_rms", "energy", "amplitude", "amplitude_frequency", "count"))  # ``sums`` columns
 N_OBS = len(OBSERVATIONS)
 
-
-@structref.register
-class DBSStateType(StructType):
-    """numba type of :class:`DBSKernelState`."""
-
-
-@declare_struct(DBSStateType)
-class DBSKernelState(KernelStruct):
-    """The per-row arrays of the DBS task (leading axis n).
+DBSKernelState = struct_class("DBSKernelState", (
+    "dt", "alpha", "hist", "pos", "filled", "mean", "prev", "last_cross", "period_est", "amp_est", "beta_rms",
+    "lfp_rms", "amplitude", "frequency", "lfp", "beta_ref_rms", "amplitude_ref", "energy_ref_hz", "warmup_s",
+    "w_beta", "w_energy", "w_movement", "hip", "energy", "sums", "trace"), __name__, """The per-row arrays of the
+    DBS task (leading axis n).
 
     Attributes:
         dt: control period (s); alpha: running-mean factor; hist, pos, filled, mean, prev, last_cross, period_est,
             amp_est: the hip's swing estimates (:func:`nms_gym.tasks._swing.update_swing`).
-        bg: (n, N_BG) the circuit's outputs this step, columns ``BG_*`` (written by
-            :meth:`DBSTask.take_upper_outputs`).
+        beta_rms, lfp_rms, amplitude, frequency: (n,) the circuit's outputs this step (written by
+            :meth:`DBSTask.take_upper_outputs`): the electrode's online beta RMS now and its window's RMS (spikes/s),
+            the stimulation amplitude (1) and pulse frequency (Hz).
         lfp: (n, N_LFP) the electrode window (spikes/s, oldest first).
-        refs: (4,) beta_ref_rms, amplitude_ref, energy_ref_hz, warm-up (s).
-        weights: (3,) w_beta, w_energy, w_movement.
-        rows: (2,) int64 state rows of the hip angle and speed.
+        beta_ref_rms, amplitude_ref, energy_ref_hz, warmup_s, w_beta, w_energy, w_movement: the task's parameters.
+        hip: the hip angle's state row (its speed: + ``layout.QDOT.start``).
         energy: (n,) this step's stimulation energy, amplitude² · frequency / energy_ref_hz.
-        sums: (n, 5) after the warm-up: Σ beta_rms, Σ energy, Σ amplitude, Σ amplitude·frequency, count.
-        trace: (n, capacity) the episode's hip angle at the control steps (rad).
-    """
-
-    _fields = ("dt", "alpha", "hist", "pos", "filled", "mean", "prev", "last_cross", "period_est", "amp_est", "bg",
-               "lfp", "refs", "weights", "rows", "energy", "sums", "trace")  # fmt: skip
+        sums: (n, 5) after the warm-up, columns ``SUMS``: Σ beta_rms, Σ energy, Σ amplitude, Σ amplitude·frequency,
+            count.
+        trace: (n, capacity) the episode's hip angle at the control steps (rad).""")
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _step(ks, st, action, prev_action, steps, terms, code):
-    """The hip estimates, the reward terms, the episode sums and trace; no own termination."""
-    y, t = st.y, st.t
-    bg, refs, w, sums, trace = ks.bg, ks.refs, ks.weights, ks.sums, ks.trace
-    hip_row = ks.rows[0]
-    cap = trace.shape[1] - 1
-    for i in range(y.shape[0]):
-        hip = y[i, hip_row]
-        update_swing(i, hip, t[i], ks.dt, ks.alpha, ks.hist, ks.pos, ks.filled, ks.mean, ks.prev, ks.last_cross,
-                     ks.period_est, ks.amp_est, FALLBACK_PERIOD_S)  # fmt: skip
-        amp, freq = bg[i, BG_AMPLITUDE], bg[i, BG_FREQUENCY]
-        energy = amp * amp * freq / refs[2]
-        ks.energy[i] = energy
-        terms[i, 0] = -w[0] * min(bg[i, BG_BETA_RMS] / refs[0], 2.0)
-        terms[i, 1] = -w[1] * energy
-        terms[i, 2] = -w[2] * min(abs(ks.amp_est[i] - refs[1]) / refs[1], 1.0)
-        if t[i] >= refs[3]:
-            sums[i, 0] += bg[i, BG_BETA_RMS]
-            sums[i, 1] += energy
-            sums[i, 2] += amp
-            sums[i, 3] += amp * freq  # amplitude-weighted: the frequency of the pulses delivered
-            sums[i, 4] += 1.0
-        trace[i, min(steps[i], cap)] = hip
+def _step(ks, st, i, action, prev_action, steps, terms):
+    """Row ``i``: the hip estimates, the reward terms, the episode sums and trace; no own termination."""
+    t = st.t[i]
+    hip = st.y[i, ks.hip]
+    update_swing(i, hip, t, ks.dt, ks.alpha, ks.hist, ks.pos, ks.filled, ks.mean, ks.prev, ks.last_cross,
+                 ks.period_est, ks.amp_est, FALLBACK_PERIOD_S)  # fmt: skip
+    amp, freq, beta = ks.amplitude[i], ks.frequency[i], ks.beta_rms[i]
+    energy = amp * amp * freq / ks.energy_ref_hz
+    ks.energy[i] = energy
+    terms[i, TERM.reward_beta] = -ks.w_beta * min(beta / ks.beta_ref_rms, 2.0)
+    terms[i, TERM.reward_energy] = -ks.w_energy * energy
+    terms[i, TERM.reward_movement] = -ks.w_movement * min(abs(ks.amp_est[i] - ks.amplitude_ref) / ks.amplitude_ref,
+                                                          1.0)  # fmt: skip
+    if t >= ks.warmup_s:
+        sums = ks.sums
+        sums[i, SUMS.beta_rms] += beta
+        sums[i, SUMS.energy] += energy
+        sums[i, SUMS.amplitude] += amp
+        sums[i, SUMS.amplitude_frequency] += amp * freq  # amplitude-weighted: the frequency of the pulses delivered
+        sums[i, SUMS.count] += 1.0
+    ks.trace[i, min(steps[i], ks.trace.shape[1] - 1)] = hip
+    return 0
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _observe(ks, st, prev_action, out):
-    """Observation rows (n, N_OBS), in ``OBSERVATIONS`` order, normalised into the float32 array ``out``."""
-    y, bg, rows = st.y, ks.bg, ks.rows
-    row = np.empty(N_OBS)
-    for i in range(y.shape[0]):
-        row[0] = y[i, rows[0]]
-        row[1] = y[i, rows[1]]
-        row[2] = ks.amp_est[i]
-        row[3] = bg[i, BG_LFP_RMS]
-        for k in range(N_LFP):
-            row[4 + k] = ks.lfp[i, k]
-        row[4 + N_LFP] = prev_action[i, 0]
-        row[5 + N_LFP] = prev_action[i, 1]
-        write_observation(row, _OBS_SCALE, _OBS_LOW, _OBS_HIGH, out, i)
-
-
-register_task_kernels(DBSKernelState, TaskKernels(step=_step, observe=_observe))
+def _observe(ks, st, i, prev_action, obs, info):
+    """Row ``i``'s observations (``OBSERVATIONS``) and info (``INFOS``), physical units."""
+    obs[i, OBS.hip_angle] = st.y[i, ks.hip]
+    obs[i, OBS.hip_speed] = st.y[i, layout.QDOT.start + ks.hip]
+    obs[i, OBS.amplitude_estimate] = ks.amp_est[i]
+    obs[i, OBS.lfp_beta_rms] = ks.lfp_rms[i]
+    for k in range(N_LFP):
+        obs[i, OBS.lfp_0 + k] = ks.lfp[i, k]
+    obs[i, OBS.prev_dbs_amplitude] = prev_action[i, 0]
+    obs[i, OBS.prev_dbs_frequency] = prev_action[i, 1]
+    info[i, INFO.beta_rms] = ks.beta_rms[i]
+    info[i, INFO.stimulation_energy] = ks.energy[i]
 
 
 class DBSTask(Task):
@@ -197,7 +182,10 @@ class DBSTask(Task):
     name = "dbs"
     Params = DBSParams
     observations = OBSERVATIONS
+    infos = INFOS
     reward_terms = REWARD_TERMS
+    kernels = TaskKernels(step=_step, observe=_observe)
+    kernel_state_class = DBSKernelState
     upper_controller = "bg"
     upper_inputs = "dbs"
 
@@ -214,14 +202,14 @@ class DBSTask(Task):
         p = params
         self.kernel_state = DBSKernelState(
             **swing_arrays(n, control_dt, p.mean_tau, HISTORY_S, episode_steps, TRACE_CHUNK),
-            bg=np.zeros((n, N_BG)),
+            beta_rms=np.zeros(n), lfp_rms=np.zeros(n), amplitude=np.zeros(n), frequency=np.zeros(n),
             lfp=np.zeros((n, N_LFP)),
-            refs=np.array([p.beta_ref_rms, p.amplitude_ref, p.energy_ref_hz, METRICS_WARMUP_S]),
-            weights=np.array([p.w_beta, p.w_energy, p.w_movement]),
-            rows=np.array([self.joints[0], layout.QDOT.start + self.joints[0]], dtype=np.int64),
+            beta_ref_rms=p.beta_ref_rms, amplitude_ref=p.amplitude_ref, energy_ref_hz=p.energy_ref_hz,
+            warmup_s=METRICS_WARMUP_S, w_beta=p.w_beta, w_energy=p.w_energy, w_movement=p.w_movement,
+            hip=self.joints[0],
             energy=np.zeros(n),
             sums=np.zeros((n, 5)),
-        )
+        )  # fmt: skip
         self.step_capacity = self.kernel_state.trace.shape[1] - 1
 
     def reset_rows(self, rows: np.ndarray, rngs: list[np.random.Generator], state: LoopState) -> None:
@@ -229,7 +217,8 @@ class DBSTask(Task):
         for i, rng in zip(rows, rngs, strict=True):
             state.y[i, self.joints] += rng.uniform(-p.initial_noise, p.initial_noise, 2)
         reset_swing(ks, rows, state.y[rows, self.joints[0]])
-        ks.bg[rows] = 0.0
+        for a in (ks.beta_rms, ks.lfp_rms, ks.amplitude, ks.frequency):
+            a[rows] = 0.0
         ks.lfp[rows] = 0.0
         ks.energy[rows] = 0.0
         ks.sums[rows] = 0.0
@@ -240,53 +229,31 @@ class DBSTask(Task):
             raise ConfigError(f"dbs: the controller's electrode window has {outputs['lfp_window'].shape[1]} "
                               f"samples, the observation {N_LFP} (nms_gym/upper/bg.toml lfp_window_s, "
                               "lfp_spacing_s)")  # fmt: skip
-        ks.bg[:, BG_BETA_RMS] = np.sqrt(outputs["beta_power"])
-        ks.bg[:, BG_LFP_RMS] = np.sqrt(outputs["lfp_power"])
-        ks.bg[:, BG_AMPLITUDE] = outputs["dbs_amplitude"]
-        ks.bg[:, BG_FREQUENCY] = outputs["dbs_frequency"]
+        ks.beta_rms[:] = np.sqrt(outputs["beta_power"])
+        ks.lfp_rms[:] = np.sqrt(outputs["lfp_power"])
+        ks.amplitude[:] = outputs["dbs_amplitude"]
+        ks.frequency[:] = outputs["dbs_frequency"]
         ks.lfp[:] = outputs["lfp_window"]
 
     def before_step(self, max_steps: int) -> None:
         self.kernel_state = grown_trace(self.kernel_state, max_steps, TRACE_CHUNK)
         self.step_capacity = self.kernel_state.trace.shape[1] - 1
 
-    def observe(self, state: LoopState, prev_action: np.ndarray, out: np.ndarray) -> None:
-        _observe(self.kernel_state, state, prev_action, out)
-
     def activity(self) -> np.ndarray:
         return np.clip(self.kernel_state.amp_est / 2.0, 0.0, 1.0)
-
-    def info_row(self, state: LoopState, row: int) -> dict[str, Any]:
-        ks = self.kernel_state
-        return {
-            "hip_angle": state.y.item(row, self.joints[0]),
-            "amplitude_estimate_rad": ks.amp_est.item(row),
-            "beta_rms": ks.bg.item(row, BG_BETA_RMS),
-            "lfp_beta_rms": ks.bg.item(row, BG_LFP_RMS),
-            "stimulation_energy": ks.energy.item(row),
-        }
-
-    def info(self, state: LoopState) -> dict[str, np.ndarray]:
-        ks = self.kernel_state
-        return {
-            "hip_angle": state.y[:, self.joints[0]].copy(),
-            "amplitude_estimate_rad": ks.amp_est.copy(),
-            "beta_rms": ks.bg[:, BG_BETA_RMS].copy(),
-            "lfp_beta_rms": ks.bg[:, BG_LFP_RMS].copy(),
-            "stimulation_energy": ks.energy.copy(),
-        }
 
     def episode_metrics(self, row: int, steps: int) -> dict[str, float]:
         """After the warm-up: mean beta RMS (spikes/s), energy, stimulation amplitude, the amplitude-weighted mean
         pulse frequency (Hz; NaN if nothing was delivered), and the hip's clinical metrics."""
         s = self.kernel_state.sums[row]
-        count = s[4]
+        count = s[SUMS.count]
         mean = s[:4] / count if count > 0 else np.full(4, np.nan)
         hip = trace_metrics(self.kernel_state.trace[row], steps, self.control_dt, METRICS_WARMUP_S)
         return {
-            "beta_rms": float(mean[0]),
-            "stimulation_energy": float(mean[1]),
-            "dbs_amplitude": float(mean[2]),
-            "dbs_frequency_hz": float(s[3] / s[2]) if s[2] > 0 else float("nan"),
+            "beta_rms": float(mean[SUMS.beta_rms]),
+            "stimulation_energy": float(mean[SUMS.energy]),
+            "dbs_amplitude": float(mean[SUMS.amplitude]),
+            "dbs_frequency_hz": float(s[SUMS.amplitude_frequency] / s[SUMS.amplitude]) if s[SUMS.amplitude] > 0
+            else float("nan"),
             **hip,
         }

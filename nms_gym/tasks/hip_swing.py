@@ -29,21 +29,18 @@ episode's clinical metrics of the hip angle (:mod:`nms_gym.metrics`) go into the
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from typing import Any
 
 import numba as nb
 import numpy as np
-from numba.experimental import structref
 
 from .._config import ConfigError, TomlParams
-from .._structs import KernelStruct, StructType, declare_struct
+from .._structs import struct_class
 from ..body import layout
 from ..loop import LoopConfig, LoopState
 from ..loop.closed_loop import L_MN_E, L_MN_F, L_PF_E, L_PF_F
 from ._swing import grown_trace, held_trunk_network, reset_swing, swing_arrays, trace_metrics, update_swing
-from .base import ObsEntry, Task, TaskKernels, observation_bounds, register_task_kernels, write_observation
+from .base import InfoEntry, ObsEntry, Task, TaskKernels, field_index
 
 __all__ = ["HipSwingParams", "HipSwingTask", "HipSwingV1Task"]
 
@@ -112,9 +109,10 @@ PACKAGED_TASK_FILES = ("hip_swing", "hip_swing_v1")
 
 
 OBSERVATIONS: tuple[ObsEntry, ...] = (
-    ObsEntry("hip_angle", "rad", np.pi, -1.0, 1.0, "driven hip angle / pi (+ = flexion)"),
-    ObsEntry("knee_angle", "rad", np.pi, -1.0, 1.0, "driven knee angle / pi (+ = hyperextension, flexion < 0)"),
-    ObsEntry("ankle_angle", "rad", np.pi, -1.0, 1.0, "driven ankle angle / pi (+ = dorsiflexion)"),
+    ObsEntry("hip_angle", "rad", np.pi, -1.0, 1.0, "driven hip angle / pi (+ = flexion)", info="hip_angle"),
+    ObsEntry("knee_angle", "rad", np.pi, -1.0, 1.0, "driven knee angle / pi (+ = hyperextension, flexion < 0)",
+             info="knee_angle"),
+    ObsEntry("ankle_angle", "rad", np.pi, -1.0, 1.0, "driven ankle angle / pi (+ = dorsiflexion)", info="ankle_angle"),
     ObsEntry("hip_speed", "rad/s", 10.0, -5.0, 5.0, "hip angular velocity / 10 rad/s"),
     ObsEntry("knee_speed", "rad/s", 10.0, -5.0, 5.0, "knee angular velocity / 10 rad/s"),
     ObsEntry("ankle_speed", "rad/s", 10.0, -5.0, 5.0, "ankle angular velocity / 10 rad/s"),
@@ -132,130 +130,109 @@ OBSERVATIONS: tuple[ObsEntry, ...] = (
     ObsEntry("lce_extensor", "Lceopt", 1.0, 0.0, 3.0, "Glutei CE length / Lceopt"),
     ObsEntry("force_flexor", "Fmax", 1.0, -0.1, 2.0, "Iliopsoas force / Fmax"),
     ObsEntry("force_extensor", "Fmax", 1.0, -0.1, 2.0, "Glutei force / Fmax"),
-    ObsEntry("target_period", "s", 2.0, 0.0, 2.0, "target swing period / 2 s"),
-    ObsEntry("target_amplitude", "rad", 1.0, 0.0, 2.0, "target peak-to-peak hip angle / 1 rad"),
-    ObsEntry("period_estimate", "s", 2.0, 0.0, 2.0, "current period estimate / 2 s (0 while unknown)"),
-    ObsEntry("amplitude_estimate", "rad", 1.0, 0.0, 2.0, "current peak-to-peak estimate / 1 rad"),
+    ObsEntry("target_period", "s", 2.0, 0.0, 2.0, "target swing period / 2 s", info="target_period_s"),
+    ObsEntry("target_amplitude", "rad", 1.0, 0.0, 2.0, "target peak-to-peak hip angle / 1 rad",
+             info="target_amplitude_rad"),
+    ObsEntry("period_estimate", "s", 2.0, 0.0, 2.0, "current period estimate / 2 s (0 while unknown)",
+             info="period_estimate_s"),
+    ObsEntry("amplitude_estimate", "rad", 1.0, 0.0, 2.0, "current peak-to-peak estimate / 1 rad",
+             info="amplitude_estimate_rad"),
     ObsEntry("prev_i_inj", "1", 1.0, -1.0, 1.0, "previous normalised action: i_inj"),
     ObsEntry("prev_sigma_s", "1", 1.0, -1.0, 1.0, "previous normalised action: sigma_s"),
     ObsEntry("prev_alpha_MLR", "1", 1.0, -1.0, 1.0, "previous normalised action: alpha_MLR"),
     ObsEntry("prev_theta_MLR", "1", 1.0, -1.0, 1.0, "previous normalised action: theta_MLR"),
 )
+INFOS: tuple[InfoEntry, ...] = (
+    InfoEntry("excitation_flexor", "1", "Iliopsoas excitation u (after impairments)"),
+    InfoEntry("excitation_extensor", "1", "Glutei excitation u (after impairments)"),
+)
 REWARD_TERMS = ("reward_period", "reward_amplitude", "reward_effort", "reward_smooth")
-_OBS_SCALE, _OBS_LOW32, _OBS_HIGH32 = observation_bounds(OBSERVATIONS)
-_OBS_LOW = _OBS_LOW32.astype(np.float64)  # float64 copies for the compiled normalisation
-_OBS_HIGH = _OBS_HIGH32.astype(np.float64)
+OBS = field_index(OBSERVATIONS)  # the kernels' column names
+INFO = field_index(INFOS)
+TERM = field_index(REWARD_TERMS)
 N_OBS = len(OBSERVATIONS)
-_N_STATE_OBS = 10  # leg angles and speeds, then the RG states: y[:, rows[0:10]]
-_N_MUSCLE_OBS = 4  # activations and CE lengths of the driven muscles: y[:, rows[10:14]]
 
 
-@structref.register
-class HipSwingStateType(StructType):
-    """numba type of :class:`HipSwingKernelState`."""
-
-
-@declare_struct(HipSwingStateType)
-class HipSwingKernelState(KernelStruct):
-    """The per-row arrays of the hip-swing task, as its compiled kernels read them (leading axis n).
+HipSwingKernelState = struct_class("HipSwingKernelState", (
+    "dt", "alpha", "hist", "pos", "filled", "mean", "prev", "last_cross", "period_est", "amp_est", "target",
+    "target_next", "change_time", "w_period", "w_amplitude", "w_effort", "w_smooth", "hip", "knee", "ankle",
+    "flexor", "extensor", "rg", "fmax_flexor", "fmax_extensor", "trace"), __name__, """The per-row arrays of the
+    hip-swing task, as its compiled kernels read them (leading axis n).
 
     Attributes:
-        dt: control period (s).
-        alpha: running-mean update factor per control step.
-        hist: (n, history) hip angle (rad) of the last control steps, a ring buffer.
-        pos: (n,) int64 write position of ``hist``.
-        filled: (n,) int64 valid entries of ``hist``.
-        mean: (n,) running mean of the hip angle (rad).
-        prev: (n,) hip angle at the previous step (rad).
-        last_cross: (n,) time of the last upward mean crossing (s), NaN before the first.
-        period_est: (n,) P_est (s), NaN while unknown.
-        amp_est: (n,) A_est (rad).
-        target: (n, 2) current P* (s), A* (rad).
-        target_next: (n, 2) the targets after the change.
-        change_time: (n,) time of the change (s), inf if none.
-        weights: (4,) w_period, w_amplitude, w_effort, w_smooth.
-        rows: (14,) int64 state rows observed: hip, knee, ankle, their speeds, the RG's 4, a and Lce of the driven
-            flexor and extensor.
-        driven: (2,) int64 the driven flexor and extensor muscles.
-        fmax: (2,) their Fmax (N).
-        trace: (n, capacity) the episode's hip angle at the control steps (rad).
-    """
-
-    _fields = ("dt", "alpha", "hist", "pos", "filled", "mean", "prev", "last_cross", "period_est", "amp_est",
-               "target", "target_next", "change_time", "weights", "rows", "driven", "fmax", "trace")  # fmt: skip
+        dt: control period (s). alpha: running-mean update factor per control step.
+        hist, pos, filled, mean, prev, last_cross, period_est, amp_est: the swing estimates
+            (:func:`nms_gym.tasks._swing.update_swing`; ``period_est`` NaN while unknown).
+        target: (n, 2) current P* (s), A* (rad). target_next: (n, 2) the targets after the change. change_time: (n,)
+            time of the change (s), inf if none.
+        w_period, w_amplitude, w_effort, w_smooth: the reward weights.
+        hip, knee, ankle: the driven leg's joint angles' state rows (their speeds: + ``layout.QDOT.start``).
+        flexor, extensor: the driven muscles. rg: the first CPG's first state row (V_F, q_F, V_E, q_E).
+        fmax_flexor, fmax_extensor: their Fmax (N). trace: (n, capacity) the episode's hip angle (rad).""")
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _step(ks, st, action, prev_action, steps, terms, code):
-    """The estimates (module docstring), the reward terms and the episode trace of every row; no own termination."""
-    y, t, u = st.y, st.t, st.u
-    dt, alpha = ks.dt, ks.alpha
-    hist, pos, filled, mean, prev = ks.hist, ks.pos, ks.filled, ks.mean, ks.prev
-    last_cross, period_est, amp_est = ks.last_cross, ks.period_est, ks.amp_est
-    target, target_next, change_time = ks.target, ks.target_next, ks.change_time
-    w, driven, trace = ks.weights, ks.driven, ks.trace
-    hip_row = ks.rows[0]
-    n = y.shape[0]
-    nd = driven.shape[0]
+def _step(ks, st, i, action, prev_action, steps, terms):
+    """Row ``i``: the estimates (module docstring), the reward terms and the episode trace; no own termination."""
+    hip = st.y[i, ks.hip]
+    target = ks.target
+    if st.t[i] >= ks.change_time[i]:
+        target[i, 0] = ks.target_next[i, 0]
+        target[i, 1] = ks.target_next[i, 1]
+        ks.change_time[i] = np.inf
+    update_swing(i, hip, st.t[i], ks.dt, ks.alpha, ks.hist, ks.pos, ks.filled, ks.mean, ks.prev, ks.last_cross,
+                 ks.period_est, ks.amp_est, target[i, 0])  # fmt: skip
+    pt = target[i, 0]
+    at = target[i, 1]
+    pe = ks.period_est[i]
+    perr = abs(pe - pt) / pt if np.isfinite(pe) else 1.0
+    aerr = abs(ks.amp_est[i] - at) / at
+    eff = st.u[i, ks.flexor] ** 2 + st.u[i, ks.extensor] ** 2
     na = action.shape[1]
-    cap = trace.shape[1] - 1
-    for i in range(n):
-        hip = y[i, hip_row]
-        # estimates
-        if t[i] >= change_time[i]:
-            target[i, 0] = target_next[i, 0]
-            target[i, 1] = target_next[i, 1]
-            change_time[i] = np.inf
-        update_swing(i, hip, t[i], dt, alpha, hist, pos, filled, mean, prev, last_cross, period_est, amp_est,
-                     target[i, 0])  # fmt: skip
-        # reward terms
-        pt = target[i, 0]
-        at = target[i, 1]
-        perr = abs(period_est[i] - pt) / pt if np.isfinite(period_est[i]) else 1.0
-        aerr = abs(amp_est[i] - at) / at
-        eff = 0.0
-        for j in range(nd):
-            eff += u[i, driven[j]] ** 2
-        sm = 0.0
-        for j in range(na):
-            sm += (action[i, j] - prev_action[i, j]) ** 2
-        terms[i, 0] = -w[0] * min(perr, 1.0)
-        terms[i, 1] = -w[1] * min(aerr, 1.0)
-        terms[i, 2] = -w[2] * (eff / nd)
-        terms[i, 3] = -w[3] * (sm / na) / 4.0
-        trace[i, min(steps[i], cap)] = hip
+    sm = 0.0
+    for j in range(na):
+        sm += (action[i, j] - prev_action[i, j]) ** 2
+    terms[i, TERM.reward_period] = -ks.w_period * min(perr, 1.0)
+    terms[i, TERM.reward_amplitude] = -ks.w_amplitude * min(aerr, 1.0)
+    terms[i, TERM.reward_effort] = -ks.w_effort * (eff / 2)
+    terms[i, TERM.reward_smooth] = -ks.w_smooth * (sm / na) / 4.0
+    ks.trace[i, min(steps[i], ks.trace.shape[1] - 1)] = hip
+    return 0
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _observe(ks, st, prev_action, out):
-    """Observation rows (n, N_OBS), in ``OBSERVATIONS`` order, normalised into the float32 array ``out``."""
-    y, layers, forces = st.y, st.layers, st.forces
-    rows, driven, fmax = ks.rows, ks.driven, ks.fmax
-    target, period_est, amp_est = ks.target, ks.period_est, ks.amp_est
-    n = y.shape[0]
-    row = np.empty(N_OBS)
-    for i in range(n):
-        for k in range(_N_STATE_OBS):
-            row[k] = y[i, rows[k]]
-        row[10] = layers[i, 0, L_PF_F]
-        row[11] = layers[i, 0, L_PF_E]
-        row[12] = layers[i, 0, L_MN_F]
-        row[13] = layers[i, 0, L_MN_E]
-        for k in range(_N_MUSCLE_OBS):
-            row[14 + k] = y[i, rows[_N_STATE_OBS + k]]
-        row[18] = forces[i, driven[0]] / fmax[0]
-        row[19] = forces[i, driven[1]] / fmax[1]
-        row[20] = target[i, 0]
-        row[21] = target[i, 1]
-        pe = period_est[i]
-        row[22] = pe if np.isfinite(pe) else 0.0
-        row[23] = amp_est[i]
-        for k in range(4):
-            row[24 + k] = prev_action[i, k]
-        write_observation(row, _OBS_SCALE, _OBS_LOW, _OBS_HIGH, out, i)
-
-
-register_task_kernels(HipSwingKernelState, TaskKernels(step=_step, observe=_observe))
+def _observe(ks, st, i, prev_action, obs, info):
+    """Row ``i``'s observations (``OBSERVATIONS``) and info (``INFOS``), physical units."""
+    y, layers, qd, rg = st.y, st.layers, layout.QDOT.start, ks.rg
+    obs[i, OBS.hip_angle] = y[i, ks.hip]
+    obs[i, OBS.knee_angle] = y[i, ks.knee]
+    obs[i, OBS.ankle_angle] = y[i, ks.ankle]
+    obs[i, OBS.hip_speed] = y[i, qd + ks.hip]
+    obs[i, OBS.knee_speed] = y[i, qd + ks.knee]
+    obs[i, OBS.ankle_speed] = y[i, qd + ks.ankle]
+    obs[i, OBS.V_F] = y[i, rg]
+    obs[i, OBS.q_F] = y[i, rg + 1]
+    obs[i, OBS.V_E] = y[i, rg + 2]
+    obs[i, OBS.q_E] = y[i, rg + 3]
+    obs[i, OBS.PF_F] = layers[i, 0, L_PF_F]
+    obs[i, OBS.PF_E] = layers[i, 0, L_PF_E]
+    obs[i, OBS.MN_F] = layers[i, 0, L_MN_F]
+    obs[i, OBS.MN_E] = layers[i, 0, L_MN_E]
+    obs[i, OBS.act_flexor] = y[i, layout.ACT.start + ks.flexor]
+    obs[i, OBS.act_extensor] = y[i, layout.ACT.start + ks.extensor]
+    obs[i, OBS.lce_flexor] = y[i, layout.LCE.start + ks.flexor]
+    obs[i, OBS.lce_extensor] = y[i, layout.LCE.start + ks.extensor]
+    obs[i, OBS.force_flexor] = st.forces[i, ks.flexor] / ks.fmax_flexor
+    obs[i, OBS.force_extensor] = st.forces[i, ks.extensor] / ks.fmax_extensor
+    obs[i, OBS.target_period] = ks.target[i, 0]
+    obs[i, OBS.target_amplitude] = ks.target[i, 1]
+    pe = ks.period_est[i]
+    obs[i, OBS.period_estimate] = pe if np.isfinite(pe) else 0.0
+    obs[i, OBS.amplitude_estimate] = ks.amp_est[i]
+    for k in range(4):
+        obs[i, OBS.prev_i_inj + k] = prev_action[i, k]
+    info[i, INFO.excitation_flexor] = st.u[i, ks.flexor]
+    info[i, INFO.excitation_extensor] = st.u[i, ks.extensor]
 
 
 class HipSwingTask(Task):
@@ -264,7 +241,10 @@ class HipSwingTask(Task):
     name = "hip_swing"
     Params = HipSwingParams
     observations = OBSERVATIONS
+    infos = INFOS
     reward_terms = REWARD_TERMS
+    kernels = TaskKernels(step=_step, observe=_observe)
+    kernel_state_class = HipSwingKernelState
 
     @classmethod
     def loop_config(cls, params: HipSwingParams) -> LoopConfig:
@@ -279,26 +259,18 @@ class HipSwingTask(Task):
         self.joints = [layout.dof_index(f"{leg}_{j}") for j in ("hip", "knee", "ankle")]
         self.flexor = loop.flexor_muscles[0]
         self.extensor = loop.extensor_muscles[0]
-        fmax = np.array([loop.body.params.muscles[i].fmax for i in (self.flexor, self.extensor)])
-        qd = layout.QDOT.start
-        rg = loop.nx  # the first CPG's RG states follow the body rows
-        rows = np.array(
-            [*self.joints, *(qd + j for j in self.joints), rg, rg + 1, rg + 2, rg + 3,
-             layout.ACT.start + self.flexor, layout.ACT.start + self.extensor,
-             layout.LCE.start + self.flexor, layout.LCE.start + self.extensor],
-            dtype=np.int64,
-        )  # fmt: skip
+        muscles = loop.body.params.muscles
         p = params
         self.kernel_state = HipSwingKernelState(
             **swing_arrays(n, control_dt, p.mean_tau, HISTORY_S, episode_steps, TRACE_CHUNK),
             target=np.zeros((n, 2)),
             target_next=np.zeros((n, 2)),
             change_time=np.full(n, np.inf),
-            weights=np.array([p.w_period, p.w_amplitude, p.w_effort, p.w_smooth]),
-            rows=rows,
-            driven=np.array([self.flexor, self.extensor], dtype=np.int64),
-            fmax=fmax,
-        )
+            w_period=p.w_period, w_amplitude=p.w_amplitude, w_effort=p.w_effort, w_smooth=p.w_smooth,
+            hip=self.joints[0], knee=self.joints[1], ankle=self.joints[2],
+            flexor=self.flexor, extensor=self.extensor, rg=loop.nx,  # (the first CPG's RG states follow the body's)
+            fmax_flexor=muscles[self.flexor].fmax, fmax_extensor=muscles[self.extensor].fmax,
+        )  # fmt: skip
         self.step_capacity = self.kernel_state.trace.shape[1] - 1
 
     # -- per episode -----------------------------------------------------------------------------------------------
@@ -323,44 +295,10 @@ class HipSwingTask(Task):
         self.kernel_state = grown_trace(self.kernel_state, max_steps, TRACE_CHUNK)
         self.step_capacity = self.kernel_state.trace.shape[1] - 1
 
-    def observe(self, state: LoopState, prev_action: np.ndarray, out: np.ndarray) -> None:
-        _observe(self.kernel_state, state, prev_action, out)
-
     def activity(self) -> np.ndarray:
         return np.clip(self.kernel_state.amp_est / ACTIVITY_REF_RAD, 0.0, 1.0)
 
-    # -- info and metrics ----------------------------------------------------------------------------------------
-    def info_row(self, state: LoopState, row: int) -> dict[str, Any]:
-        ks = self.kernel_state
-        y, j = state.y, self.joints  # (ndarray.item: the cheapest scalar read; this runs every single-env step)
-        pe = ks.period_est.item(row)
-        return {
-            "hip_angle": y.item(row, j[0]),
-            "knee_angle": y.item(row, j[1]),
-            "ankle_angle": y.item(row, j[2]),
-            "excitation_flexor": state.u.item(row, self.flexor),
-            "excitation_extensor": state.u.item(row, self.extensor),
-            "target_period_s": ks.target.item(row, 0),
-            "target_amplitude_rad": ks.target.item(row, 1),
-            "period_estimate_s": pe if math.isfinite(pe) else 0.0,  # 0 = unknown
-            "amplitude_estimate_rad": ks.amp_est.item(row),
-        }
-
-    def info(self, state: LoopState) -> dict[str, np.ndarray]:
-        ks = self.kernel_state
-        y = state.y
-        return {
-            "hip_angle": y[:, self.joints[0]].copy(),
-            "knee_angle": y[:, self.joints[1]].copy(),
-            "ankle_angle": y[:, self.joints[2]].copy(),
-            "excitation_flexor": state.u[:, self.flexor].copy(),
-            "excitation_extensor": state.u[:, self.extensor].copy(),
-            "target_period_s": ks.target[:, 0].copy(),
-            "target_amplitude_rad": ks.target[:, 1].copy(),
-            "period_estimate_s": np.where(np.isfinite(ks.period_est), ks.period_est, 0.0),
-            "amplitude_estimate_rad": ks.amp_est.copy(),
-        }
-
+    # -- metrics ------------------------------------------------------------------------------------------------
     def episode_metrics(self, row: int, steps: int) -> dict[str, float]:
         """Clinical metrics of the episode so far (hip angle at the control rate, after the warm-up)."""
         return trace_metrics(self.kernel_state.trace[row], steps, self.control_dt, METRICS_WARMUP_S)

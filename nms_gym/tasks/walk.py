@@ -45,14 +45,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numba as nb
 import numpy as np
-from numba.experimental import structref
 
 from .._config import ConfigError, TomlParams
-from .._structs import KernelStruct, StructType, declare_struct
+from .._structs import struct_class
 from ..body import layout
 from ..body.aid import aid_trunk_loads, pack_aid
 from ..body.kernels import NJD, NOUT, O_GRF, O_STICK, dyn_one
@@ -61,15 +59,7 @@ from ..loop import LoopConfig, LoopState
 from ..loop.closed_loop import PARALLEL_MIN_ROWS
 from ..neural.command import COMMAND
 from ._swing import PREALLOCATED_STEPS, check_trace, grown_capacity
-from .base import (
-    COMMAND_MODES,
-    ObsEntry,
-    Task,
-    TaskKernels,
-    observation_bounds,
-    register_task_kernels,
-    write_observation,
-)
+from .base import COMMAND_MODES, FIRST_TASK_CODE, InfoEntry, ObsEntry, Task, TaskKernels, field_index
 
 __all__ = ["WalkParams", "WalkTask", "walk_observations"]
 
@@ -153,9 +143,9 @@ _JOINTS = layout.JOINT_NAMES
 def walk_observations(cpg_names: tuple[str, ...], action_names: tuple[str, ...]) -> tuple[ObsEntry, ...]:
     """The observation table of a walking network with these CPGs and this action (its order is the kernel's)."""
     body = (
-        ObsEntry("hip_height", "m", 1.0, 0.0, 2.0, "hip (trunk's lower end) height"),
-        ObsEntry("trunk_pitch", "rad", np.pi, -1.0, 1.0, "trunk pitch / pi (+ = leaning back)"),
-        ObsEntry("forward_speed", "m/s", 2.0, -5.0, 5.0, "hip forward speed / 2 m/s"),
+        ObsEntry("hip_height", "m", 1.0, 0.0, 2.0, "hip (trunk's lower end) height", info="hip_height_m"),
+        ObsEntry("trunk_pitch", "rad", np.pi, -1.0, 1.0, "trunk pitch / pi (+ = leaning back)", info="trunk_pitch_rad"),
+        ObsEntry("forward_speed", "m/s", 2.0, -5.0, 5.0, "hip forward speed / 2 m/s", info="forward_speed_m_s"),
         ObsEntry("vertical_speed", "m/s", 2.0, -5.0, 5.0, "hip vertical speed / 2 m/s"),
         ObsEntry("pitch_rate", "rad/s", 10.0, -5.0, 5.0, "trunk pitch rate / 10 rad/s"),
     )
@@ -171,44 +161,45 @@ def walk_observations(cpg_names: tuple[str, ...], action_names: tuple[str, ...])
                ObsEntry(f"{c}_q_F", "1", 100.0, -3.0, 3.0, f"{c} CPG flexor RG slow current / 100"),
                ObsEntry(f"{c}_V_E", "1", 10.0, -3.0, 3.0, f"{c} CPG extensor RG membrane potential / 10"),
                ObsEntry(f"{c}_q_E", "1", 100.0, -3.0, 3.0, f"{c} CPG extensor RG slow current / 100")]
-    task = (ObsEntry("speed_estimate", "m/s", 2.0, -5.0, 5.0, "speed estimate v_est / 2 m/s"),
-            ObsEntry("target_speed", "m/s", 2.0, 0.0, 2.0, "target speed / 2 m/s"),
-            ObsEntry("aid_level", "1", 1.0, 0.0, 1.0, "the equilibrium aid's level this episode"))
+    task = (ObsEntry("speed_estimate", "m/s", 2.0, -5.0, 5.0, "speed estimate v_est / 2 m/s",
+                     info="speed_estimate_m_s"),
+            ObsEntry("target_speed", "m/s", 2.0, 0.0, 2.0, "target speed / 2 m/s", info="target_speed_m_s"),
+            ObsEntry("aid_level", "1", 1.0, 0.0, 1.0, "the equilibrium aid's level this episode", info="aid_level"))
     prev = tuple(ObsEntry(f"prev_{a}", "1", 1.0, -1.0, 1.0, f"previous normalised action: {a}") for a in action_names)
     return body + joints + speeds + loads + tuple(rg) + task + prev
 
 
 N_BODY_OBS = 5 + 2 * layout.NJOINTS + 2  # body rows before the RG states
+_FIXED = walk_observations((), ())  # (the table without CPGs and actions: its fixed entries)
+BODY = field_index(_FIXED[:N_BODY_OBS])  # the kernels' column names: the body's entries from column 0,
+TASK = field_index(_FIXED[N_BODY_OBS:])  # the task's from column ``o_task`` (after the CPGs' 4 each)
+INFOS: tuple[InfoEntry, ...] = (
+    InfoEntry("aid_power_w", "W", "the aid's power on the body (+ = it does work)"),
+    InfoEntry("distance_m", "m", "the hip's forward position (distance walked from the start)"),
+)
+INFO = field_index(INFOS)
+TERM = field_index(REWARD_TERMS)
 
-
-@structref.register
-class WalkStateType(StructType):
-    """numba type of :class:`WalkKernelState`."""
-
-
-@declare_struct(WalkStateType)
-class WalkKernelState(KernelStruct):
-    """The per-row arrays of the walking task, as its compiled kernels read them (leading axis n).
+WalkKernelState = struct_class("WalkKernelState", (
+    "dt", "alpha", "target", "target_next", "change_time", "v_est", "aid", "aid_pack", "P", "bw", "w_speed",
+    "w_alive", "w_effort", "w_aid_work", "w_aid_force", "w_smooth", "pitch_backward_limit", "pitch_forward_limit",
+    "min_hip_height", "max_speed", "min_speed", "rg_rows", "o_task", "grf", "aidq", "xs", "us", "ms", "out", "jd",
+    "trace", "low", "prepared"), __name__, """The per-row arrays of the walking task, as its compiled kernels read
+    them (leading axis n).
 
     Attributes:
         dt: control period (s). alpha: the speed estimate's update factor per control step.
         target, target_next, change_time: (n,) target speed (m/s), the target after the change, its time (s; inf if
             none). v_est: (n,) speed estimate (m/s). aid: (n,) the aid's level of the rows' episodes.
         aid_pack: (NAID,) the network's aid at level 1 (:func:`~nms_gym.body.aid.pack_aid`). P: the body's packed
-            parameters. bw: (1,) body weight (N).
-        weights: (6,) the reward weights in ``REWARD_TERMS`` order. limits: (5,) pitch backward, pitch forward,
-            minimum hip height, maximum and minimum speed.
-        rg_rows: (n_cpg,) int64 first state row of each CPG.
+            parameters. bw: body weight (N).
+        w_speed … w_smooth: the reward weights. pitch_backward_limit … min_speed: the termination limits.
+        rg_rows: (n_cpg,) int64 first state row of each CPG. o_task: the observation column of ``speed_estimate``.
         grf: (n, 6) the ground reaction at the last step (N). aidq: (n, 4) the aid's F_x, F_y, M_θ, power.
         xs, us, ms, out, jd: one body evaluation's scratch. trace: (n, capacity, N_TRACE) the episode's trace.
-        obs_row: (n_obs,) one observation row's scratch. low: (n,) the lowest non-foot point's height (m; inf when
-            the hip is too high for one to reach the ground). prepared: (1,) int64, 1 when :meth:`WalkTask.prepare_step`
-            has evaluated every row's body for this step (in threads), 0 when the step kernel does it.
-    """
-
-    _fields = ("dt", "alpha", "target", "target_next", "change_time", "v_est", "aid", "aid_pack", "P", "bw",
-               "weights", "limits", "rg_rows", "grf", "aidq", "xs", "us", "ms", "out", "jd", "trace", "obs_row",
-               "obs_scale", "obs_low", "obs_high", "low", "prepared")  # fmt: skip
+        low: (n,) the lowest non-foot point's height (m; inf when the hip is too high for one to reach the ground).
+        prepared: (1,) int64, 1 when :meth:`WalkTask.prepare_step` has evaluated every row's body for this step (in
+            threads), 0 when the step kernel does it.""")
 
 
 @nb.njit(cache=True, error_model="numpy", nogil=True)
@@ -263,92 +254,76 @@ def _record(ks, y, i, k, effort):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _step(ks, st, action, prev_action, steps, terms, code):
-    """The estimates, the reward terms, the trace and the physical terminations of every row (module docstring)."""
+def _step(ks, st, i, action, prev_action, steps, terms):
+    """Row ``i``: the estimates, the reward terms, the trace and the physical terminations (module docstring)."""
     y, t, u = st.y, st.t, st.u
-    w, lim = ks.weights, ks.limits
-    n = y.shape[0]
     na = action.shape[1]
     nu = u.shape[1]
-    bw = ks.bw[0]
-    lce0 = layout.LCE.start
-    for i in range(n):
-        if t[i] >= ks.change_time[i]:
-            ks.target[i] = ks.target_next[i]
-            ks.change_time[i] = np.inf
-        ks.v_est[i] += ks.alpha * (y[i, 9] - ks.v_est[i])
-        low = ks.low[i] if ks.prepared[0] else _evaluate(ks, y, u, i, ks.xs, ks.us, ks.ms, ks.out, ks.jd)
-        vt = ks.target[i]
-        eff = 0.0
-        for j in range(nu):
-            eff += u[i, j] ** 2
-        _record(ks, y, i, steps[i], eff / nu)
-        sm = 0.0
-        for j in range(na):
-            sm += (action[i, j] - prev_action[i, j]) ** 2
-        fx, fy, mz, pw = ks.aidq[i, 0], ks.aidq[i, 1], ks.aidq[i, 2], ks.aidq[i, 3]
-        terms[i, 0] = -w[0] * min(abs(ks.v_est[i] - vt) / vt, 1.0)
-        terms[i, 1] = w[1]
-        terms[i, 2] = -w[2] * (eff / nu)
-        terms[i, 3] = -w[3] * max(pw, 0.0) / bw
-        terms[i, 4] = -w[4] * (abs(fx) + abs(fy) + abs(mz)) / bw
-        terms[i, 5] = -w[5] * (sm / na) / 4.0
-        if code[i] != 0:
-            continue
-        pitch = y[i, 2]
-        c = 0
-        if pitch > lim[0]:
-            c = 2
-        elif pitch < lim[1]:
-            c = 3
-        elif y[i, 1] < lim[2]:
-            c = 4
-        elif low <= 0.0:
-            c = 5
-        elif ks.v_est[i] > lim[3] or ks.v_est[i] < lim[4]:
-            c = 6
-        else:
-            for j in range(nu):
-                if y[i, lce0 + j] <= 0.0:
-                    c = 7
-                    break
-        code[i] = c
+    bw = ks.bw
+    if t[i] >= ks.change_time[i]:
+        ks.target[i] = ks.target_next[i]
+        ks.change_time[i] = np.inf
+    ks.v_est[i] += ks.alpha * (y[i, 9] - ks.v_est[i])
+    low = ks.low[i] if ks.prepared[0] else _evaluate(ks, y, u, i, ks.xs, ks.us, ks.ms, ks.out, ks.jd)
+    vt = ks.target[i]
+    eff = 0.0
+    for j in range(nu):
+        eff += u[i, j] ** 2
+    _record(ks, y, i, steps[i], eff / nu)
+    sm = 0.0
+    for j in range(na):
+        sm += (action[i, j] - prev_action[i, j]) ** 2
+    fx, fy, mz, pw = ks.aidq[i, 0], ks.aidq[i, 1], ks.aidq[i, 2], ks.aidq[i, 3]
+    terms[i, TERM.reward_speed] = -ks.w_speed * min(abs(ks.v_est[i] - vt) / vt, 1.0)
+    terms[i, TERM.reward_alive] = ks.w_alive
+    terms[i, TERM.reward_effort] = -ks.w_effort * (eff / nu)
+    terms[i, TERM.reward_aid_work] = -ks.w_aid_work * max(pw, 0.0) / bw
+    terms[i, TERM.reward_aid_force] = -ks.w_aid_force * (abs(fx) + abs(fy) + abs(mz)) / bw
+    terms[i, TERM.reward_smooth] = -ks.w_smooth * (sm / na) / 4.0
+    pitch = y[i, 2]
+    if pitch > ks.pitch_backward_limit:
+        return FIRST_TASK_CODE  # TERMINATIONS' order
+    if pitch < ks.pitch_forward_limit:
+        return FIRST_TASK_CODE + 1
+    if y[i, 1] < ks.min_hip_height:
+        return FIRST_TASK_CODE + 2
+    if low <= 0.0:
+        return FIRST_TASK_CODE + 3
+    if ks.v_est[i] > ks.max_speed or ks.v_est[i] < ks.min_speed:
+        return FIRST_TASK_CODE + 4
+    for j in range(nu):
+        if y[i, layout.LCE.start + j] <= 0.0:
+            return FIRST_TASK_CODE + 5
+    return 0
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _observe(ks, st, prev_action, out):
-    """Observation rows (n, n_obs), in the table's order, normalised into the float32 array ``out``."""
+def _observe(ks, st, i, prev_action, obs, info):
+    """Row ``i``'s observations (the instance's table) and info (``INFOS``), physical units."""
     y = st.y
-    row = ks.obs_row
     rg = ks.rg_rows
-    n = y.shape[0]
     nj = layout.NJOINTS
-    bw = ks.bw[0]
-    for i in range(n):
-        row[0] = y[i, 1]
-        row[1] = y[i, 2]
-        row[2] = y[i, 9]
-        row[3] = y[i, 10]
-        row[4] = y[i, 11]
-        for j in range(nj):
-            row[5 + j] = y[i, 3 + j]
-            row[5 + nj + j] = y[i, 12 + j]
-        row[5 + 2 * nj] = ks.grf[i, 1] / bw
-        row[6 + 2 * nj] = ks.grf[i, 4] / bw
-        o = N_BODY_OBS
-        for c in range(rg.shape[0]):
-            for k in range(4):
-                row[o + 4 * c + k] = y[i, rg[c] + k]
-        o += 4 * rg.shape[0]
-        row[o] = ks.v_est[i]
-        row[o + 1] = ks.target[i]
-        row[o + 2] = ks.aid[i]
-        for k in range(prev_action.shape[1]):
-            row[o + 3 + k] = prev_action[i, k]
-        write_observation(row, ks.obs_scale, ks.obs_low, ks.obs_high, out, i)
-
-
-register_task_kernels(WalkKernelState, TaskKernels(step=_step, observe=_observe))
+    obs[i, BODY.hip_height] = y[i, 1]
+    obs[i, BODY.trunk_pitch] = y[i, 2]
+    obs[i, BODY.forward_speed] = y[i, 9]
+    obs[i, BODY.vertical_speed] = y[i, 10]
+    obs[i, BODY.pitch_rate] = y[i, 11]
+    for j in range(nj):
+        obs[i, BODY.R_hip_angle + j] = y[i, 3 + j]
+        obs[i, BODY.R_hip_speed + j] = y[i, 12 + j]
+    obs[i, BODY.R_foot_load] = ks.grf[i, 1] / ks.bw
+    obs[i, BODY.L_foot_load] = ks.grf[i, 4] / ks.bw
+    for c in range(rg.shape[0]):
+        for k in range(4):
+            obs[i, N_BODY_OBS + 4 * c + k] = y[i, rg[c] + k]
+    o = ks.o_task
+    obs[i, o + TASK.speed_estimate] = ks.v_est[i]
+    obs[i, o + TASK.target_speed] = ks.target[i]
+    obs[i, o + TASK.aid_level] = ks.aid[i]
+    for k in range(prev_action.shape[1]):
+        obs[i, o + len(TASK) + k] = prev_action[i, k]
+    info[i, INFO.aid_power_w] = ks.aidq[i, 3]
+    info[i, INFO.distance_m] = y[i, 0]
 
 
 def _action_names(groups: tuple[str, ...]) -> tuple[str, ...]:
@@ -362,8 +337,11 @@ class WalkTask(Task):
 
     name = "walk"
     Params = WalkParams
+    infos = INFOS
     reward_terms = REWARD_TERMS
     terminations = TERMINATIONS
+    kernels = TaskKernels(step=_step, observe=_observe)
+    kernel_state_class = WalkKernelState
     observations: tuple[ObsEntry, ...] = ()  # (set per instance: the table depends on the network and the mode)
 
     @classmethod
@@ -382,7 +360,6 @@ class WalkTask(Task):
         self.has_aid = loop.body.aid is not None
         self.action_names = _action_names(self.command.groups)
         self.observations = walk_observations(tuple(c.name for c in loop.config.cpgs), self.action_names)
-        scale, low, high = observation_bounds(self.observations)
         p = params
         if episode_steps:
             check_trace(n, episode_steps, 8 * N_TRACE)
@@ -393,15 +370,16 @@ class WalkTask(Task):
             dt=float(control_dt), alpha=control_dt / max(p.speed_tau, control_dt),
             target=np.full(n, p.target_speed_range[0]), target_next=np.full(n, p.target_speed_range[0]),
             change_time=np.full(n, np.inf), v_est=np.zeros(n), aid=np.full(n, p.aid if self.has_aid else 0.0),
-            aid_pack=aid_pack, P=np.ascontiguousarray(loop.body.handle.P), bw=np.array([bp.body_weight]),
-            weights=np.array([p.w_speed, p.w_alive, p.w_effort, p.w_aid_work, p.w_aid_force, p.w_smooth]),
-            limits=np.array([p.pitch_backward_limit, p.pitch_forward_limit, p.min_hip_height, p.max_speed,
-                             p.min_speed]),
+            aid_pack=aid_pack, P=np.ascontiguousarray(loop.body.handle.P), bw=float(bp.body_weight),
+            w_speed=p.w_speed, w_alive=p.w_alive, w_effort=p.w_effort, w_aid_work=p.w_aid_work,
+            w_aid_force=p.w_aid_force, w_smooth=p.w_smooth, pitch_backward_limit=p.pitch_backward_limit,
+            pitch_forward_limit=p.pitch_forward_limit, min_hip_height=p.min_hip_height, max_speed=p.max_speed,
+            min_speed=p.min_speed,
             rg_rows=np.array([loop.nx + 4 * c for c in range(loop.n_cpg)], dtype=np.int64),
+            o_task=N_BODY_OBS + 4 * loop.n_cpg,
             grf=np.zeros((n, 6)), aidq=np.zeros((n, 4)), xs=np.zeros(layout.NSTATES), us=np.zeros(layout.NMUS),
             ms=np.zeros(layout.NDOF), out=np.zeros(NOUT), jd=np.zeros(NJD), trace=np.zeros((n, cap, N_TRACE)),
-            obs_row=np.zeros(len(self.observations)), obs_scale=scale, obs_low=low.astype(np.float64),
-            obs_high=high.astype(np.float64), low=np.full(n, np.inf), prepared=np.zeros(1, dtype=np.int64),
+            low=np.full(n, np.inf), prepared=np.zeros(1, dtype=np.int64),
         )  # fmt: skip
         self.step_capacity = cap - 1
 
@@ -466,41 +444,10 @@ class WalkTask(Task):
             f.result()
         ks.prepared[0] = 1
 
-    def observe(self, state: LoopState, prev_action: np.ndarray, out: np.ndarray) -> None:
-        _observe(self.kernel_state, state, prev_action, out)
-
     def activity(self) -> np.ndarray:
         return np.clip(np.abs(self.kernel_state.v_est) / 1.1, 0.0, 1.0)
 
-    # -- info and metrics ----------------------------------------------------------------------------------------
-    def info_row(self, state: LoopState, row: int) -> dict[str, Any]:
-        ks = self.kernel_state
-        y = state.y
-        return {
-            "hip_height_m": y.item(row, 1),
-            "trunk_pitch_rad": y.item(row, 2),
-            "forward_speed_m_s": y.item(row, 9),
-            "speed_estimate_m_s": ks.v_est.item(row),
-            "target_speed_m_s": ks.target.item(row),
-            "aid_level": ks.aid.item(row),
-            "aid_power_w": ks.aidq.item(row, 3),
-            "distance_m": y.item(row, 0),
-        }
-
-    def info(self, state: LoopState) -> dict[str, np.ndarray]:
-        ks = self.kernel_state
-        y = state.y
-        return {
-            "hip_height_m": y[:, 1].copy(),
-            "trunk_pitch_rad": y[:, 2].copy(),
-            "forward_speed_m_s": y[:, 9].copy(),
-            "speed_estimate_m_s": ks.v_est.copy(),
-            "target_speed_m_s": ks.target.copy(),
-            "aid_level": ks.aid.copy(),
-            "aid_power_w": ks.aidq[:, 3].copy(),
-            "distance_m": y[:, 0].copy(),
-        }
-
+    # -- metrics ------------------------------------------------------------------------------------------------
     def trace(self, row: int, steps: int) -> np.ndarray:
         """(steps + 1, N_TRACE) the row's episode trace: q (9), GRF (6), the aid's F_x, F_y, M_θ and power, the mean
     squared excitation."""
