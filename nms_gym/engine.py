@@ -176,6 +176,25 @@ def _after_loop(ks, st, action, prev_action, steps, terms, code, obs_raw, info_r
         write_observation(obs_raw[i], scale, low, high, obs, i)
 
 
+def _check_config(n: Any, cfg: EngineConfig) -> None:
+    """A ValueError naming the field of the first invalid construction argument."""
+    if not isinstance(n, int) or n < 1:
+        raise ValueError(f"num_envs: expected a positive integer, got {n!r}")
+    if cfg.task not in TASKS:
+        raise ValueError(f"task: unknown task {cfg.task!r}; valid are {list(TASKS)}")
+    if not (_is_number(cfg.control_dt) and 0 < cfg.control_dt <= MAX_CONTROL_DT):
+        raise ValueError(f"control_dt: expected a number of seconds in (0, {MAX_CONTROL_DT:g}], got {cfg.control_dt!r}")
+    if cfg.substep is not None and not (_is_number(cfg.substep) and cfg.substep >= MIN_SUBSTEP):
+        raise ValueError(f"substep: expected None or a number of seconds >= {MIN_SUBSTEP:g}, got {cfg.substep!r}")
+    if cfg.task_params is not None and not isinstance(cfg.task_params, Mapping):
+        raise ValueError(f"task: expected a mapping of the task's parameters (its TOML's keys) or None, got "
+                         f"{cfg.task_params!r}")  # fmt: skip
+    es = cfg.episode_steps
+    if es is not None and (isinstance(es, bool) or not isinstance(es, int | np.integer)
+                           or not 1 <= es <= MAX_EPISODE_STEPS):  # fmt: skip
+        raise ValueError(f"episode_steps: expected None or an integer in [1, {MAX_EPISODE_STEPS:,}], got {es!r}")
+
+
 def _raise_non_finite(action: np.ndarray) -> None:
     bad = np.argwhere(~np.isfinite(action))
     raise ValueError(f"action: non-finite values at {bad.tolist()} (expected finite numbers in [-1, 1])")
@@ -211,30 +230,30 @@ class Engine:
     """
 
     def __init__(self, n: int, cfg: EngineConfig):
-        if not isinstance(n, int) or n < 1:
-            raise ValueError(f"num_envs: expected a positive integer, got {n!r}")
-        if cfg.task not in TASKS:
-            raise ValueError(f"task: unknown task {cfg.task!r}; valid are {list(TASKS)}")
-        if not (_is_number(cfg.control_dt) and 0 < cfg.control_dt <= MAX_CONTROL_DT):
-            raise ValueError(
-                f"control_dt: expected a number of seconds in (0, {MAX_CONTROL_DT:g}], got {cfg.control_dt!r}"
-            )
-        if cfg.substep is not None and not (_is_number(cfg.substep) and cfg.substep >= MIN_SUBSTEP):
-            raise ValueError(f"substep: expected None or a number of seconds >= {MIN_SUBSTEP:g}, got {cfg.substep!r}")
+        _check_config(n, cfg)
         self.n = n
         self.cfg = cfg
-        if cfg.task_params is not None and not isinstance(cfg.task_params, Mapping):
-            raise ValueError(f"task: expected a mapping of the task's parameters (its TOML's keys) or None, got "
-                             f"{cfg.task_params!r}")  # fmt: skip
-        es = cfg.episode_steps
-        if es is not None and (isinstance(es, bool) or not isinstance(es, int | np.integer)
-                               or not 1 <= es <= MAX_EPISODE_STEPS):  # fmt: skip
-            raise ValueError(f"episode_steps: expected None or an integer in [1, {MAX_EPISODE_STEPS:,}], got {es!r}")
         task_cls: type[Task] = TASKS[cfg.task]
         params = task_cls.default_params()
         if cfg.task_params:
             params = params.replace(**dict(cfg.task_params))
-        loop_cfg = task_cls.loop_config(params)
+        self._build_loop(task_cls.loop_config(params))
+        self.task: Task = task_cls(params, self.loop, n, cfg.control_dt, cfg.episode_steps)
+        self.upper = self._upper_controller(task_cls, params)
+        # the basal ganglia's command is the map's neutral one plus the GPi's modulation: on a network whose CPGs have
+        # another neutral command (the walker's sigma_s 10.76), the modulation acts about each CPG's own
+        self._upper_offset = None
+        if self.upper is not None and not self.task.upper_inputs:
+            offset = self.loop.neutral - np.asarray(self.upper.mlr_map.neutral)[None, :]
+            self._upper_offset = offset if np.any(offset != 0.0) else None
+        self._allocate_rows()
+        self._prepare_kernels()
+        self._prepare_pushes()
+
+    def _build_loop(self, loop_cfg: Any) -> None:
+        """The closed loop of the task's network at the configured substep, with the impairments' body parameters;
+        the substeps per control step (``nsub``) and the impairments bound to it."""
+        cfg = self.cfg
         if cfg.substep is not None:
             loop_cfg = dataclasses.replace(loop_cfg, substep=float(cfg.substep))
         nsub = cfg.control_dt / loop_cfg.substep
@@ -259,21 +278,18 @@ class Engine:
         for imp in self.impairments:
             body_params = imp.body_params(body_params)
         self.loop = base if body_params == base.body.params else base.with_body_params(body_params)
-        self.task: Task = task_cls(params, self.loop, n, cfg.control_dt, cfg.episode_steps)
-        cmap = self.task.command
-        self.upper = self._upper_controller(task_cls, params)
-        # the basal ganglia's command is the map's neutral one plus the GPi's modulation: on a network whose CPGs have
-        # another neutral command (the walker's sigma_s 10.76), the modulation acts about each CPG's own
-        self._upper_offset = None
-        if self.upper is not None and not self.task.upper_inputs:
-            offset = self.loop.neutral - np.asarray(self.upper.mlr_map.neutral)[None, :]
-            self._upper_offset = offset if np.any(offset != 0.0) else None
+        self._impaired = bool(self.impairments)
+        for imp in self.impairments:  # allocate their per-env state; every row is re-drawn at its reset
+            imp.reset(np.random.default_rng(0), self.n)
 
+    def _allocate_rows(self) -> None:
+        """The rows' state, commands, actions, step counts, termination codes and reward terms, at the neutral
+        command."""
+        n, up, cmap = self.n, self.upper, self.task.command
         self.state = self.loop.initial_state(n)
         self.cmd = self.loop.command_buffer(n)
         self.mods = LoopModifiers.neutral(n)
         self.command = np.tile(self.loop.neutral, (n, 1, 1))  # effective physical command
-        up = self.upper
         if up is None:
             self._neutral_agent_command = cmap.neutral_command
             self._neutral_prev_action = cmap.neutral_action
@@ -290,8 +306,13 @@ class Engine:
         self._terms = np.zeros((n, len(self.task.reward_terms) + 1))  # the terms, then their sum (the reward)
         self._term_views = {k: self._terms[:, j] for j, k in enumerate(self.task.reward_terms)}
         self._max_steps = 0  # the largest step count of any row (grows the task's trace in time)
-        task = self.task
-        check_tables(f"task {cfg.task!r}", task.observations, task.infos)
+        self._cmap_arrays = (cmap.group_of_cpg, cmap.low, cmap.half_range)
+
+    def _prepare_kernels(self) -> None:
+        """The compiled step and observation of the task's kernel state, its tables' buffers (physical values, info
+        columns) and the observations (the task's, then the upper controller's where it appends them)."""
+        n, task, up = self.n, self.task, self.upper
+        check_tables(f"task {self.cfg.task!r}", task.observations, task.infos)
         self._after_loop = kernel_for(_after_loop, type(task.kernel_state))
         self._observe_rows = kernel_for(_observe_rows, type(task.kernel_state))
         announce_compilation(self.loop.kernels[n == 1], self._after_loop, self._observe_rows, _commands_in)
@@ -302,15 +323,16 @@ class Engine:
         # the task's info entries: (key, raw array, column), observed ones with an info key first
         self._info_cols = [(o.info, self._obs_raw, k) for k, o in enumerate(task.observations) if o.info] + [
             (e.name, self._info_raw, k) for k, e in enumerate(task.infos)]  # fmt: skip
-        self._upper_obs = up is not None and self.task.upper_inputs is None  # the controller's entries appended
-        self.observations = self.task.observations + (up.observations if self._upper_obs else ())
-        self._n_task_obs = len(self.task.observations)
+        self._upper_obs = up is not None and task.upper_inputs is None  # the controller's entries appended
+        self.observations = task.observations + (up.observations if self._upper_obs else ())
+        self._n_task_obs = len(task.observations)
         self._obs_shape = (n, len(self.observations))
         self.obs = np.zeros(self._obs_shape, dtype=np.float32)  # the observations of the current states
-        self._impaired = bool(self.impairments)
-        self._cmap_arrays = (cmap.group_of_cpg, cmap.low, cmap.half_range)
-        for imp in self.impairments:  # allocate their per-env state; every row is re-drawn at its reset
-            imp.reset(np.random.default_rng(0), n)
+
+    def _prepare_pushes(self) -> None:
+        """The rows' random-push generators and schedules (the configured :class:`RandomPushes`, checked), and the
+        aid levels of their next episodes."""
+        n, cfg = self.n, self.cfg
         if cfg.pushes is not None and not isinstance(cfg.pushes, RandomPushes):
             raise ValueError(f"pushes: expected RandomPushes or None, got {type(cfg.pushes).__name__}")
         if cfg.pushes is not None and self.loop.body.fixed_trunk is not None:

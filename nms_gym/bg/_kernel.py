@@ -186,6 +186,93 @@ def _electrode_sample(stim: np.ndarray, e: int, v: float) -> float:
     return v
 
 
+@nb.njit(cache=True, inline="always")
+def _stn_channel_means(hist: np.ndarray, s0: np.ndarray, s1: np.ndarray, sbar_g: np.ndarray,
+                       sbar_i: np.ndarray) -> None:
+    """Each env's channel mean of the step-averaged delayed STN rate as GPe (``sbar_g``) and GPi (``sbar_i``) see it
+    (the diffuse share of the STN's projection)."""
+    n_ch, n_envs = hist.shape[2], hist.shape[3]
+    inv2n = 0.5 / n_ch
+    for e in range(n_envs):
+        sbar_g[e] = 0.0
+        sbar_i[e] = 0.0
+    for c in range(n_ch):
+        for e in range(n_envs):
+            sbar_g[e] += hist[N_STN, s0[D_SG], c, e] + hist[N_STN, s1[D_SG], c, e]
+            sbar_i[e] += hist[N_STN, s0[D_SGI], c, e] + hist[N_STN, s1[D_SGI], c, e]
+    for e in range(n_envs):
+        sbar_g[e] *= inv2n
+        sbar_i[e] *= inv2n
+
+
+@nb.njit(cache=True, inline="always")
+def _membranes(p: np.ndarray, hist: np.ndarray, u: np.ndarray, cx: float, mv: float, c: int, e: int, s0: np.ndarray,
+               s1: np.ndarray, sbar_g: float, sbar_i: float) -> None:
+    """One step of the six membrane inputs of channel ``c`` of env ``e`` (exponential integration towards each
+    nucleus's input): ``cx`` the cortical drive with its noise, ``mv`` the movement input, the delayed rates read from
+    ``hist`` at the slots ``s0`` / ``s1`` (their two samples' mean over the step), ``sbar_g`` / ``sbar_i`` the channel
+    mean of the STN rate seen by GPe / GPi (the diffuse share ``P_DIFFUSE``)."""
+    kap = p[P_DIFFUSE, e]
+    s_g = (1.0 - kap) * 0.5 * (hist[N_STN, s0[D_SG], c, e] + hist[N_STN, s1[D_SG], c, e]) + kap * sbar_g
+    s_i = (1.0 - kap) * 0.5 * (hist[N_STN, s0[D_SGI], c, e] + hist[N_STN, s1[D_SGI], c, e]) + kap * sbar_i
+    g_s = 0.5 * (hist[N_GPE, s0[D_GS], c, e] + hist[N_GPE, s1[D_GS], c, e])
+    g_g = 0.5 * (hist[N_GPE, s0[D_GG], c, e] + hist[N_GPE, s1[D_GG], c, e])
+    g_i = 0.5 * (hist[N_GPE, s0[D_GGI], c, e] + hist[N_GPE, s1[D_GGI], c, e])
+    d2 = 0.5 * (hist[N_D2, s0[D_D2G], c, e] + hist[N_D2, s1[D_D2G], c, e])
+    d1 = 0.5 * (hist[N_D1, s0[D_D1GI], c, e] + hist[N_D1, s1[D_D1GI], c, e])
+    gi = 0.5 * (hist[N_GPI, s0[D_GIT], c, e] + hist[N_GPI, s1[D_GIT], c, e])
+    inp_d1 = p[P_W_CD1, e] * cx + p[P_BIAS + N_D1, e]
+    inp_d2 = p[P_W_CD2, e] * cx + p[P_BIAS + N_D2, e] + p[P_W_MOVE_D2, e] * mv
+    inp_s = p[P_W_CS, e] * cx - p[P_W_GS, e] * g_s + p[P_BIAS + N_STN, e]
+    inp_g = p[P_W_SG, e] * s_g - p[P_W_GG, e] * g_g - p[P_W_D2G, e] * d2 + p[P_BIAS + N_GPE, e]
+    inp_i = p[P_W_SGI, e] * s_i - p[P_W_GGI, e] * g_i - p[P_W_D1GI, e] * d1 + p[P_BIAS + N_GPI, e]
+    inp_t = p[P_W_CT, e] * cx - p[P_W_GIT, e] * gi + p[P_BIAS + N_THAL, e]
+    u[N_D1, c, e] = inp_d1 + (u[N_D1, c, e] - inp_d1) * p[P_DECAY + N_D1, e]
+    u[N_D2, c, e] = inp_d2 + (u[N_D2, c, e] - inp_d2) * p[P_DECAY + N_D2, e]
+    u[N_STN, c, e] = inp_s + (u[N_STN, c, e] - inp_s) * p[P_DECAY + N_STN, e]
+    u[N_GPE, c, e] = inp_g + (u[N_GPE, c, e] - inp_g) * p[P_DECAY + N_GPE, e]
+    u[N_GPI, c, e] = inp_i + (u[N_GPI, c, e] - inp_i) * p[P_DECAY + N_GPI, e]
+    u[N_THAL, c, e] = inp_t + (u[N_THAL, c, e] - inp_t) * p[P_DECAY + N_THAL, e]
+
+
+@nb.njit(cache=True, inline="always")
+def _sense(band: np.ndarray, band_zi: np.ndarray, band_power: np.ndarray, band_alpha: float, gpi_band_zi: np.ndarray,
+           gpi_band_power: np.ndarray, stim: np.ndarray, hist: np.ndarray, soma: np.ndarray, sense: np.ndarray, k: int,
+           nxt: int) -> None:
+    """Step ``k``'s sensing: each env's electrode sample (the channel-mean STN somatic rate, blanked) band-passed into
+    ``sense[k]`` and its moving power; each channel's GPi rate band-passed into its moving power."""
+    n_ch, n_envs = soma.shape
+    for e in range(n_envs):
+        v = 0.0
+        for c in range(n_ch):
+            v += soma[c, e]
+        y = _band_step(band, band_zi, e, _electrode_sample(stim, e, v / n_ch))
+        sense[k, e] = y
+        band_power[e] += band_alpha * (y * y - band_power[e])
+    for c in range(n_ch):
+        for e in range(n_envs):
+            y = _band_step(band, gpi_band_zi, c * n_envs + e, hist[N_GPI, nxt, c, e])
+            gpi_band_power[c, e] += band_alpha * (y * y - gpi_band_power[c, e])
+
+
+@nb.njit(cache=True, inline="always")
+def _finished(u: np.ndarray, eta: np.ndarray, soma: np.ndarray, stim: np.ndarray, gpi_mean: np.ndarray,
+              n_sub: int) -> bool:
+    """The GPi sums of the call into its mean; whether every state is finite."""
+    n_ch, n_envs = gpi_mean.shape
+    inv = 1.0 / n_sub
+    ok = True
+    for c in range(n_ch):
+        for e in range(n_envs):
+            gpi_mean[c, e] *= inv
+            v = gpi_mean[c, e] + eta[c, e] + soma[c, e] + stim[S_BLOCK, e]
+            for x in range(N_NUC):
+                v += u[x, c, e]
+            if not (abs(v) < 1e300):
+                ok = False
+    return ok
+
+
 @nb.njit(cache=True)
 def advance(
     p: np.ndarray,
@@ -242,68 +329,26 @@ def advance(
     for c in range(n_ch):
         for e in range(n_envs):
             gpi_mean[c, e] = 0.0
-    inv2n = 0.5 / n_ch
-    # ring-buffer slots: the current step (cur), the next (nxt), and for every delay d the samples n - d (…0) and
-    # n + 1 - d (…1); all advance by one slot per step (wrapping at L) instead of a modulo per read
+    # ring-buffer slots: the current step (cur), the next (nxt), and for every delay D_* the samples n - d (s0) and
+    # n + 1 - d (s1); all advance by one slot per step (wrapping at L) instead of a modulo per read
     cur = step0 % L
     nxt = _inc(cur, L)
-    s_sg0 = (cur - dly[D_SG] + L) % L
-    s_gs0 = (cur - dly[D_GS] + L) % L
-    s_gg0 = (cur - dly[D_GG] + L) % L
-    s_d2g0 = (cur - dly[D_D2G] + L) % L
-    s_d1i0 = (cur - dly[D_D1GI] + L) % L
-    s_sgi0 = (cur - dly[D_SGI] + L) % L
-    s_ggi0 = (cur - dly[D_GGI] + L) % L
-    s_git0 = (cur - dly[D_GIT] + L) % L
+    s0 = np.empty(N_DELAYS, dtype=np.int64)
+    s1 = np.empty(N_DELAYS, dtype=np.int64)
+    for d in range(N_DELAYS):
+        s0[d] = (cur - dly[d] + L) % L
     for k in range(n_sub):
         n = step0 + k
         kc = k if per_step_cortex else 0
-        s_sg1 = _inc(s_sg0, L)
-        s_gs1 = _inc(s_gs0, L)
-        s_gg1 = _inc(s_gg0, L)
-        s_d2g1 = _inc(s_d2g0, L)
-        s_d1i1 = _inc(s_d1i0, L)
-        s_sgi1 = _inc(s_sgi0, L)
-        s_ggi1 = _inc(s_ggi0, L)
-        s_git1 = _inc(s_git0, L)
-        for e in range(n_envs):
-            sbar_g[e] = 0.0
-            sbar_i[e] = 0.0
-        for c in range(n_ch):
-            for e in range(n_envs):
-                sbar_g[e] += hist[N_STN, s_sg0, c, e] + hist[N_STN, s_sg1, c, e]
-                sbar_i[e] += hist[N_STN, s_sgi0, c, e] + hist[N_STN, s_sgi1, c, e]
-        for e in range(n_envs):
-            sbar_g[e] *= inv2n
-            sbar_i[e] *= inv2n
+        for d in range(N_DELAYS):
+            s1[d] = _inc(s0[d], L)
+        _stn_channel_means(hist, s0, s1, sbar_g, sbar_i)
         if use_dbs:
             for e in range(n_envs):
                 volley[e], frac[e] = _stimulate(p, dbs, stim, e, n, dt, blank_steps)
         for c in range(n_ch):
             for e in range(n_envs):
-                cx = cortex[kc, c, e] + eta[c, e]
-                mv = move[c, e]
-                kap = p[P_DIFFUSE, e]
-                s_g = (1.0 - kap) * 0.5 * (hist[N_STN, s_sg0, c, e] + hist[N_STN, s_sg1, c, e]) + kap * sbar_g[e]
-                s_i = (1.0 - kap) * 0.5 * (hist[N_STN, s_sgi0, c, e] + hist[N_STN, s_sgi1, c, e]) + kap * sbar_i[e]
-                g_s = 0.5 * (hist[N_GPE, s_gs0, c, e] + hist[N_GPE, s_gs1, c, e])
-                g_g = 0.5 * (hist[N_GPE, s_gg0, c, e] + hist[N_GPE, s_gg1, c, e])
-                g_i = 0.5 * (hist[N_GPE, s_ggi0, c, e] + hist[N_GPE, s_ggi1, c, e])
-                d2 = 0.5 * (hist[N_D2, s_d2g0, c, e] + hist[N_D2, s_d2g1, c, e])
-                d1 = 0.5 * (hist[N_D1, s_d1i0, c, e] + hist[N_D1, s_d1i1, c, e])
-                gi = 0.5 * (hist[N_GPI, s_git0, c, e] + hist[N_GPI, s_git1, c, e])
-                inp_d1 = p[P_W_CD1, e] * cx + p[P_BIAS + N_D1, e]
-                inp_d2 = p[P_W_CD2, e] * cx + p[P_BIAS + N_D2, e] + p[P_W_MOVE_D2, e] * mv
-                inp_s = p[P_W_CS, e] * cx - p[P_W_GS, e] * g_s + p[P_BIAS + N_STN, e]
-                inp_g = p[P_W_SG, e] * s_g - p[P_W_GG, e] * g_g - p[P_W_D2G, e] * d2 + p[P_BIAS + N_GPE, e]
-                inp_i = p[P_W_SGI, e] * s_i - p[P_W_GGI, e] * g_i - p[P_W_D1GI, e] * d1 + p[P_BIAS + N_GPI, e]
-                inp_t = p[P_W_CT, e] * cx - p[P_W_GIT, e] * gi + p[P_BIAS + N_THAL, e]
-                u[N_D1, c, e] = inp_d1 + (u[N_D1, c, e] - inp_d1) * p[P_DECAY + N_D1, e]
-                u[N_D2, c, e] = inp_d2 + (u[N_D2, c, e] - inp_d2) * p[P_DECAY + N_D2, e]
-                u[N_STN, c, e] = inp_s + (u[N_STN, c, e] - inp_s) * p[P_DECAY + N_STN, e]
-                u[N_GPE, c, e] = inp_g + (u[N_GPE, c, e] - inp_g) * p[P_DECAY + N_GPE, e]
-                u[N_GPI, c, e] = inp_i + (u[N_GPI, c, e] - inp_i) * p[P_DECAY + N_GPI, e]
-                u[N_THAL, c, e] = inp_t + (u[N_THAL, c, e] - inp_t) * p[P_DECAY + N_THAL, e]
+                _membranes(p, hist, u, cortex[kc, c, e] + eta[c, e], move[c, e], c, e, s0, s1, sbar_g[e], sbar_i[e])
             for x in range(N_NUC):
                 for e in range(n_envs):
                     hist[x, nxt, c, e] = _rate(u[x, c, e], p[P_M + x, e], p[P_A + x, e], p[P_B + x, e])
@@ -318,17 +363,8 @@ def advance(
             for e in range(n_envs):
                 gpi_mean[c, e] += hist[N_GPI, nxt, c, e]
         if band.shape[0] > 0:
-            for e in range(n_envs):
-                v = 0.0
-                for c in range(n_ch):
-                    v += soma[c, e]
-                y = _band_step(band, band_zi, e, _electrode_sample(stim, e, v / n_ch))
-                sense[k, e] = y
-                band_power[e] += band_alpha * (y * y - band_power[e])
-            for c in range(n_ch):
-                for e in range(n_envs):
-                    y = _band_step(band, gpi_band_zi, c * n_envs + e, hist[N_GPI, nxt, c, e])
-                    gpi_band_power[c, e] += band_alpha * (y * y - gpi_band_power[c, e])
+            _sense(band, band_zi, band_power, band_alpha, gpi_band_zi, gpi_band_power, stim, hist, soma, sense, k,
+                   nxt)  # fmt: skip
         if use_noise:
             for c in range(n_ch):
                 for e in range(n_envs):
@@ -339,25 +375,9 @@ def advance(
                     for e in range(n_envs):
                         rec[k, x, c, e] = hist[x, nxt, c, e]
         nxt = _inc(nxt, L)
-        s_sg0 = s_sg1
-        s_gs0 = s_gs1
-        s_gg0 = s_gg1
-        s_d2g0 = s_d2g1
-        s_d1i0 = s_d1i1
-        s_sgi0 = s_sgi1
-        s_ggi0 = s_ggi1
-        s_git0 = s_git1
-    inv = 1.0 / n_sub
-    ok = True
-    for c in range(n_ch):
-        for e in range(n_envs):
-            gpi_mean[c, e] *= inv
-            v = gpi_mean[c, e] + eta[c, e] + soma[c, e] + stim[S_BLOCK, e]
-            for x in range(N_NUC):
-                v += u[x, c, e]
-            if not (abs(v) < 1e300):
-                ok = False
-    return ok
+        for d in range(N_DELAYS):
+            s0[d] = s1[d]
+    return _finished(u, eta, soma, stim, gpi_mean, n_sub)
 
 
 # ---- per-environment noise streams -------------------------------------------------------------------------------

@@ -204,6 +204,79 @@ def _mlr_into(MV, c, b, t, CMD, o):
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
+def _cpg_layers(c, S, YS, TS, tshift, nl, nx, ncpg, net, coupled):
+    """CPG ``c`` of lanes ``0 .. nl-1``: its sensory neurons (from the joint angle in ``S.mv``), pattern formation and
+    motoneurons into the layer outputs ``S.layb`` (rows ``NLAY c + k``), and its rhythm generator's derivative into
+    ``S.f`` (start kick, foot load and, when ``coupled``, the coupling synapses' currents ``S.isyn``)."""
+    pc = net.pc
+    npc = net.n_params[0]
+    MV = S.mv
+    LAYB = S.layb
+    DY = S.f
+    of = 2 * c * npc
+    oe = of + npc
+    sn_af = pc[of + P_SN_ALPHA_F]
+    sn_tf = pc[of + P_SN_THETA_F]
+    sn_ae = pc[oe + P_SN_ALPHA_E]
+    sn_te = pc[oe + P_SN_THETA_E]
+    y0 = nx + N_CPG_STATES * c
+    lay = NLAY * c
+    r = NMLR * c
+    lw_mf = net.load_w[c, 0]
+    lw_me = net.load_w[c, 1]
+    lw_rf = net.load_w[c, 2]
+    lw_re = net.load_w[c, 3]
+    for b0 in range(nl):
+        b = lane(b0)
+        t = TS[b] + tshift
+        phi = MV[NMLR * ncpg + c, b]
+        sn_f = sn_output(phi, sn_af, sn_tf)
+        sn_e = sn_output(phi, sn_ae, sn_te)
+        alpha = MV[r + 2, b]
+        theta = MV[r + 3, b]
+        v_f = YS[y0, b]
+        v_e = YS[y0 + 2, b]
+        pf_f = pf_output(v_f, alpha, theta, pc, of)
+        pf_e = pf_output(v_e, alpha, theta, pc, oe)
+        ld = S.loadd[c, b]
+        mn_f = mn_output_ext(pf_f, sn_f, lw_mf * ld, pc, of)
+        mn_e = mn_output_ext(pf_e, sn_e, lw_me * ld, pc, oe)
+        LAYB[lay + L_PF_F, b] = pf_f
+        LAYB[lay + L_PF_E, b] = pf_e
+        LAYB[lay + L_MN_F, b] = mn_f
+        LAYB[lay + L_MN_E, b] = mn_e
+        LAYB[lay + L_SN_F, b] = sn_f
+        LAYB[lay + L_SN_E, b] = sn_e
+        i_f, i_e = kick_currents(t, MV[r, b], pc, of)
+        i_f += lw_rf * ld
+        i_e += lw_re * ld
+        if coupled:
+            i_f += S.isyn[2 * c, b]
+            i_e += S.isyn[2 * c + 1, b]
+        DY[y0, b], DY[y0 + 1, b], DY[y0 + 2, b], DY[y0 + 3, b] = rg_rates(
+            v_f, YS[y0 + 1, b], v_e, YS[y0 + 3, b], i_f, i_e, MV[r + 1, b], pc, of
+        )
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _modified_excitations(S, TS, tshift, nl, nu, tremor):
+    """The excitations ``S.ub`` of lanes ``0 .. nl-1`` through the modifiers (impairments: MN gain, tonic drive,
+    tremor when ``tremor``), then clipped to [0, 1]."""
+    UB = S.ub
+    MODS = S.mods
+    rf = 4 * nu  # the tremor frequency row
+    for i in range(nu):
+        for b0 in range(nl):
+            b = lane(b0)
+            v = MODS[MOD_GAIN * nu + i, b] * UB[i, b] + MODS[MOD_TONIC * nu + i, b]
+            if tremor:
+                amp = MODS[MOD_TAMP * nu + i, b]
+                s, _ = vsincos(2.0 * math.pi * MODS[rf, b] * (TS[b] + tshift) + MODS[MOD_TPHASE * nu + i, b])
+                v = (v + amp * s) if amp != 0.0 else v
+            UB[i, b] = min(max(v, 0.0), 1.0)
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _deriv(body, nx, nu, S, YS, TS, tshift, e0, nl, CMD, cl, net, tremor, DELAY, want_jd, full):
     """Derivative ``S.f`` of the combined states ``YS`` (``nx`` body rows, ``nu`` excitations) of lanes
     ``0 .. nl-1`` (environments ``e0 ..``) at times ``TS + tshift``; also fills their excitations ``S.ub``, layer
@@ -215,15 +288,12 @@ def _deriv(body, nx, nu, S, YS, TS, tshift, e0, nl, CMD, cl, net, tremor, DELAY,
     ``DELAY`` is positive (the others read the joint angle in the state). ``full`` False (the outputs at the final
     state): excitations, layer outputs and the body's actuator outputs only; the body rows of ``S.f`` are not written.
     """
-    pc = net.pc
-    npc = net.n_params[0]
     jdof = net.jdof
     wmap = net.wmap
     syn_src = net.syn_src
     syn_dst = net.syn_dst
     syn_wk = net.syn_wk
     load_row = net.load_row
-    load_w = net.load_w
     ncpg = jdof.shape[0]
     nsyn = syn_src.shape[0]
     ISYN = S.isyn
@@ -232,7 +302,6 @@ def _deriv(body, nx, nu, S, YS, TS, tshift, e0, nl, CMD, cl, net, tremor, DELAY,
     DY = S.f
     UB = S.ub
     LAYB = S.layb
-    MODS = S.mods
     # MLR commands: per lane, scalar (step schedules are lookups); constant commands were evaluated at the block
     # start (S.constc)
     for b in range(nl):
@@ -263,49 +332,8 @@ def _deriv(body, nx, nu, S, YS, TS, tshift, e0, nl, CMD, cl, net, tremor, DELAY,
                 b = lane(b0)
                 ISYN[d, b] += w * logistic(YS[row, b] * kinv)
     for c in range(ncpg):
-        of = 2 * c * npc
-        oe = of + npc
-        sn_af = pc[of + P_SN_ALPHA_F]
-        sn_tf = pc[of + P_SN_THETA_F]
-        sn_ae = pc[oe + P_SN_ALPHA_E]
-        sn_te = pc[oe + P_SN_THETA_E]
-        y0 = nx + N_CPG_STATES * c
+        _cpg_layers(c, S, YS, TS, tshift, nl, nx, ncpg, net, nsyn > 0)
         lay = NLAY * c
-        r = NMLR * c
-        lw_mf = load_w[c, 0]
-        lw_me = load_w[c, 1]
-        lw_rf = load_w[c, 2]
-        lw_re = load_w[c, 3]
-        for b0 in range(nl):
-            b = lane(b0)
-            t = TS[b] + tshift
-            phi = MV[NMLR * ncpg + c, b]
-            sn_f = sn_output(phi, sn_af, sn_tf)
-            sn_e = sn_output(phi, sn_ae, sn_te)
-            alpha = MV[r + 2, b]
-            theta = MV[r + 3, b]
-            v_f = YS[y0, b]
-            v_e = YS[y0 + 2, b]
-            pf_f = pf_output(v_f, alpha, theta, pc, of)
-            pf_e = pf_output(v_e, alpha, theta, pc, oe)
-            ld = S.loadd[c, b]
-            mn_f = mn_output_ext(pf_f, sn_f, lw_mf * ld, pc, of)
-            mn_e = mn_output_ext(pf_e, sn_e, lw_me * ld, pc, oe)
-            LAYB[lay + L_PF_F, b] = pf_f
-            LAYB[lay + L_PF_E, b] = pf_e
-            LAYB[lay + L_MN_F, b] = mn_f
-            LAYB[lay + L_MN_E, b] = mn_e
-            LAYB[lay + L_SN_F, b] = sn_f
-            LAYB[lay + L_SN_E, b] = sn_e
-            i_f, i_e = kick_currents(t, MV[r, b], pc, of)
-            i_f += lw_rf * ld
-            i_e += lw_re * ld
-            if nsyn > 0:
-                i_f += ISYN[2 * c, b]
-                i_e += ISYN[2 * c + 1, b]
-            DY[y0, b], DY[y0 + 1, b], DY[y0 + 2, b], DY[y0 + 3, b] = rg_rates(
-                v_f, YS[y0 + 1, b], v_e, YS[y0 + 3, b], i_f, i_e, MV[r + 1, b], pc, of
-            )
         for i in range(nu):
             wf = wmap[c, 0, i]
             we = wmap[c, 1, i]
@@ -313,17 +341,7 @@ def _deriv(body, nx, nu, S, YS, TS, tshift, e0, nl, CMD, cl, net, tremor, DELAY,
                 for b0 in range(nl):
                     b = lane(b0)
                     UB[i, b] += wf * LAYB[lay + L_MN_F, b] + we * LAYB[lay + L_MN_E, b]
-    # modifiers (impairments): MN gain, tonic drive, tremor; then the clip to [0, 1]
-    rf = 4 * nu  # the tremor frequency row
-    for i in range(nu):
-        for b0 in range(nl):
-            b = lane(b0)
-            v = MODS[MOD_GAIN * nu + i, b] * UB[i, b] + MODS[MOD_TONIC * nu + i, b]
-            if tremor:
-                amp = MODS[MOD_TAMP * nu + i, b]
-                s, _ = vsincos(2.0 * math.pi * MODS[rf, b] * (TS[b] + tshift) + MODS[MOD_TPHASE * nu + i, b])
-                v = (v + amp * s) if amp != 0.0 else v
-            UB[i, b] = min(max(v, 0.0), 1.0)
+    _modified_excitations(S, TS, tshift, nl, nu, tremor)
     if nl == 1:
         body_eval1(body, YS, UB, UB, False, S.aidg, S.ob, S.jd, want_jd, S.ws, S.bad, full)
     else:
@@ -344,6 +362,107 @@ def _deriv(body, nx, nu, S, YS, TS, tshift, e0, nl, CMD, cl, net, tremor, DELAY,
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
+def _enter_block(st, mods, S, CMD, cl, e0, nl, nu, ncpg):
+    """Copy environments ``e0 .. e0+nl-1`` into the block's lanes: states, times, modifiers, aid gains, loads, the
+    delayed joint angles as of now (also used when nsub = 0), and each lane's commands where they are constant.
+    Returns whether any lane has a tremor amplitude."""
+    Y = st.y
+    HIST = st.hist
+    HPOS = st.hpos
+    YB = S.yb
+    MODS = S.mods
+    TAMP = mods.tremor_amp
+    ny = Y.shape[1]
+    hl = HIST.shape[2]
+    tremor = False
+    for b in range(nl):
+        e = e0 + b
+        for i in range(ny):
+            YB[i, b] = Y[e, i]
+        S.tb[b] = st.t[e]
+        S.run[b] = True
+        st.status[e] = 0
+        for i in range(nu):
+            MODS[MOD_GAIN * nu + i, b] = mods.mn_gain[e, i]
+            MODS[MOD_TONIC * nu + i, b] = mods.u_tonic[e, i]
+            MODS[MOD_TAMP * nu + i, b] = TAMP[e, i]
+            MODS[MOD_TPHASE * nu + i, b] = mods.tremor_phase[e, i]
+            tremor = tremor or TAMP[e, i] != 0.0
+        MODS[4 * nu, b] = mods.tremor_freq[e]
+        S.aidg[b] = mods.aid_gain[e]
+        for c in range(ncpg):
+            S.loadb[c, b] = st.load[e, c]
+        d = mods.sensor_delay[e]
+        for c in range(ncpg):
+            S.hold[c, b] = HIST[e, c, (HPOS[e] - d + hl) % hl]
+        const = True
+        for c in range(ncpg):
+            const = const and mlr_constant(CMD, (e * ncpg + c) * cl)
+        S.constc[b] = const
+        if const:  # the same values at every time
+            for c in range(ncpg):
+                _mlr_into(S.mv, c, b, 0.0, CMD, (e * ncpg + c) * cl)
+    return tremor
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _delayed_loads(S, LH, HPOS, e0, nl, ncpg, back, fr):
+    """``S.loadd``: each lane's foot loads delayed by ``back + fr`` substeps, ``(1 − fr)`` × the sample written
+    ``back`` substeps before the history's write position + ``fr`` × the one before it."""
+    hl = LH.shape[2]
+    for b in range(nl):
+        e = e0 + b
+        for c in range(ncpg):
+            i1 = (HPOS[e] - back + hl) % hl
+            S.loadd[c, b] = (1.0 - fr) * LH[e, c, i1] + fr * LH[e, c, (i1 - 1 + hl) % hl]
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _leave_block(st, S, e0, nl, nu, ncpg, o_force):
+    """Copy the block's lanes back into environments ``e0 .. e0+nl-1``: states, times, excitations, muscle forces,
+    loads and layer outputs."""
+    Y = st.y
+    ny = Y.shape[1]
+    for b in range(nl):
+        e = e0 + b
+        for i in range(ny):
+            Y[e, i] = S.yb[i, b]
+        st.t[e] = S.tb[b]
+        for i in range(nu):
+            st.u[e, i] = S.ub[i, b]
+            st.forces[e, i] = S.ob[o_force + i, b]
+        for c in range(ncpg):
+            st.load[e, c] = S.loadb[c, b]
+            for k in range(NLAY):
+                st.layers[e, c, k] = S.layb[NLAY * c + k, b]
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
+def _substep_start(S, HIST, HPOS, DELAY, jdof, e0, nl, ny):
+    """A substep's start: the sensory history (delay line) sampled for running lanes and the delayed angles read from
+    it; the state and time kept (``S.yp``, ``S.tp``: a failed substep returns to them); the failure sums zeroed."""
+    hl = HIST.shape[2]
+    YB = S.yb
+    for b in range(nl):
+        if S.run[b]:
+            e = e0 + b
+            d = DELAY[e]
+            for c in range(jdof.shape[0]):
+                HIST[e, c, HPOS[e]] = YB[jdof[c], b]
+                S.hold[c, b] = HIST[e, c, (HPOS[e] - d + hl) % hl]
+            HPOS[e] = (HPOS[e] + 1) % hl
+    for i in range(ny):
+        for b0 in range(nl):
+            b = lane(b0)
+            S.yp[i, b] = YB[i, b]
+    for b0 in range(nl):
+        b = lane(b0)
+        S.tp[b] = S.tb[b]
+        for r in range(4):  # stay 0 while the substep's inputs and result are finite (x * 0 is NaN for inf and
+            S.acc[r, b] = 0.0  # NaN); four partial sums: four short dependency chains per lane
+
+
+@nb.njit(cache=True, error_model="numpy", inline="always")
 def _block(body_owned, st, CMD_OWNED, cl, net_owned, mods, h, nsub, e0, nl, owned):
     """Advance environments ``e0 .. e0+nl-1`` by ``nsub`` substeps (see :func:`loop_run`); ``owned``: the block's
     scratch (:func:`_scratch`), which the caller keeps alive for the whole call."""
@@ -359,57 +478,20 @@ def _block(body_owned, st, CMD_OWNED, cl, net_owned, mods, h, nsub, e0, nl, owne
     sz = body_sizes(body)
     nx = sz.nx
     nu = sz.nu
-    Y = st.y  # (the structures' fields read once into locals: a field access is a load and a reference count)
-    T = st.t
-    HIST = st.hist
+    HIST = st.hist  # (the structures' fields read once into locals: a field access is a load and a reference count)
     HPOS = st.hpos
     STATUS = st.status
-    LOAD = st.load
     LH = st.lhist
     dlf = net.load_delay[0]
     dl = int(math.floor(dlf))  # noqa: RUF046 (an int for numba) whole substeps of the delay; the fraction f:
     fr = dlf - dl  # the delayed value is (1 - f) x sample(n - dl) + f x sample(n - dl - 1)
-    GAIN = mods.mn_gain
-    TONIC = mods.u_tonic
-    TAMP = mods.tremor_amp
-    TPHASE = mods.tremor_phase
-    TFREQ = mods.tremor_freq
     DELAY = borrow(mods.sensor_delay)
-    AIDG = mods.aid_gain
     jdof = net.jdof
     YB = S.yb
-    MODS = S.mods
-    ny = Y.shape[1]
+    ny = YB.shape[0]
     ncpg = jdof.shape[0]
     hl = HIST.shape[2]
-    tremor = False
-    for b in range(nl):
-        e = e0 + b
-        for i in range(ny):
-            YB[i, b] = Y[e, i]
-        S.tb[b] = T[e]
-        S.run[b] = True
-        STATUS[e] = 0
-        for i in range(nu):
-            MODS[MOD_GAIN * nu + i, b] = GAIN[e, i]
-            MODS[MOD_TONIC * nu + i, b] = TONIC[e, i]
-            MODS[MOD_TAMP * nu + i, b] = TAMP[e, i]
-            MODS[MOD_TPHASE * nu + i, b] = TPHASE[e, i]
-            tremor = tremor or TAMP[e, i] != 0.0
-        MODS[4 * nu, b] = TFREQ[e]
-        S.aidg[b] = AIDG[e]
-        for c in range(ncpg):
-            S.loadb[c, b] = LOAD[e, c]
-        d = DELAY[e]
-        for c in range(ncpg):  # the delayed angles as of now (also used when nsub = 0)
-            S.hold[c, b] = HIST[e, c, (HPOS[e] - d + hl) % hl]
-        const = True
-        for c in range(ncpg):
-            const = const and mlr_constant(CMD, (e * ncpg + c) * cl)
-        S.constc[b] = const
-        if const:  # the same values at every time
-            for c in range(ncpg):
-                _mlr_into(S.mv, c, b, 0.0, CMD, (e * ncpg + c) * cl)
+    tremor = _enter_block(st, mods, S, CMD, cl, e0, nl, nu, ncpg)
     # Evaluations 2s and 2s + 1 are the two ROS2 stages of substep s; evaluation 2 nsub gives the outputs at the
     # final state (its derivative is discarded). Two call sites of the inlined derivative, each with constant flags
     # (one call site with run-time flags compiled no faster and ran 10-40 % slower, measured).
@@ -420,37 +502,13 @@ def _block(body_owned, st, CMD_OWNED, cl, net_owned, mods, h, nsub, e0, nl, owne
         stage = k % 2
         if k == last:
             if dl > 0:  # the loads at t_end - delay (the substep sample written dl substeps ago)
-                for b in range(nl):
-                    e = e0 + b
-                    for c in range(ncpg):
-                        i1 = (HPOS[e] - dl + hl) % hl
-                        S.loadd[c, b] = (1.0 - fr) * LH[e, c, i1] + fr * LH[e, c, (i1 - 1 + hl) % hl]
+                _delayed_loads(S, LH, HPOS, e0, nl, ncpg, dl, fr)
             _deriv(body, nx, nu, S, YB, S.tb, 0.0, e0, nl, CMD, cl, net, tremor, DELAY, False, False)
             break
-        if stage == 0:  # substep start
-            for b in range(nl):  # sensory history (delay line), sampled at the substep start, for running lanes
-                if S.run[b]:
-                    e = e0 + b
-                    d = DELAY[e]
-                    for c in range(ncpg):
-                        HIST[e, c, HPOS[e]] = YB[jdof[c], b]
-                        S.hold[c, b] = HIST[e, c, (HPOS[e] - d + hl) % hl]
-                    HPOS[e] = (HPOS[e] + 1) % hl
-            for i in range(ny):
-                for b0 in range(nl):
-                    b = lane(b0)
-                    S.yp[i, b] = YB[i, b]
-            for b0 in range(nl):
-                b = lane(b0)
-                S.tp[b] = S.tb[b]
-                for r in range(4):  # stay 0 while the substep's inputs and result are finite (x * 0 is NaN for
-                    S.acc[r, b] = 0.0  # inf and NaN); four partial sums: four short dependency chains per lane
+        if stage == 0:
+            _substep_start(S, HIST, HPOS, DELAY, jdof, e0, nl, ny)
         if dl > 0:  # the loads at (stage time - delay): samples dl - stage substeps back, so that the two stages
-            for b in range(nl):  # see the delayed signal at their own times (second order, like the state)
-                e = e0 + b
-                for c in range(ncpg):
-                    i1 = (HPOS[e] - 1 - dl + stage + hl) % hl
-                    S.loadd[c, b] = (1.0 - fr) * LH[e, c, i1] + fr * LH[e, c, (i1 - 1 + hl) % hl]
+            _delayed_loads(S, LH, HPOS, e0, nl, ncpg, dl + 1 - stage, fr)  # see it at their own times
         # stage 0 at (t, y); stage 1 at (t + h, y + h k1)
         _deriv(body, nx, nu, S, S.y2 if stage == 1 else YB, S.tp, h if stage == 1 else 0.0, e0, nl, CMD, cl, net,
                tremor, DELAY, stage == 0, True)  # fmt: skip
@@ -481,22 +539,7 @@ def _block(body_owned, st, CMD_OWNED, cl, net_owned, mods, h, nsub, e0, nl, owne
                     for i in range(ny):
                         YB[i, b] = S.yp[i, b]
                     S.tb[b] = S.tp[b]
-    U = st.u
-    FORCES = st.forces
-    LAYERS = st.layers
-    o_force = sz.o_force
-    for b in range(nl):
-        e = e0 + b
-        for i in range(ny):
-            Y[e, i] = YB[i, b]
-        T[e] = S.tb[b]
-        for i in range(nu):
-            U[e, i] = S.ub[i, b]
-            FORCES[e, i] = S.ob[o_force + i, b]
-        for c in range(ncpg):
-            LOAD[e, c] = S.loadb[c, b]
-            for k in range(NLAY):
-                LAYERS[e, c, k] = S.layb[NLAY * c + k, b]
+    _leave_block(st, S, e0, nl, nu, ncpg, sz.o_force)
 
 
 @nb.njit(cache=True, error_model="numpy", inline="always")
