@@ -13,7 +13,7 @@ configure_cache()  # (before any kernel module is imported: numba's cache keyed 
 
 from .envs.registration import ENV_VARIANTS, EPISODE_STEPS, register_envs  # noqa: E402
 
-__version__ = "0.4.0"
+__version__ = "0.5.0"
 
 register_envs()
 
