@@ -74,6 +74,11 @@ _CONTACT_CHECK_HIP_M = 0.95  # m: only a hip lower than this can bring a knee or
 # muscles' mean squared excitation
 TR_Q, TR_GRF, TR_AID, TR_EFFORT = 0, 9, 15, 19
 N_TRACE = 20
+# the state rows the kernels read by name: the hip's position and the trunk's pitch, and their speeds
+X, Y, PITCH = layout.TRUNK_Q.start, layout.TRUNK_Q.start + 1, layout.TRUNK_Q.start + 2
+VX, VY, VPITCH = layout.TRUNK_QDOT.start, layout.TRUNK_QDOT.start + 1, layout.TRUNK_QDOT.start + 2
+GRF = field_index(("R_fx", "R_fy", "R_mz", "L_fx", "L_fy", "L_mz"))  # ``grf`` columns (N, N, N m)
+AID = field_index(("fx", "fy", "mz", "power"))  # ``aidq`` columns: the aid's generalised forces (N, N, N m), power (W)
 TERMINATIONS = ("trunk_toppled_backward", "trunk_toppled_forward", "hip_below_min_height", "non_foot_ground_contact",
                 "runaway_speed", "muscle_domain_exit")  # fmt: skip
 REWARD_TERMS = ("reward_speed", "reward_alive", "reward_effort", "reward_aid_work", "reward_aid_force",
@@ -224,16 +229,16 @@ def _evaluate(ks, y, u, i, xs, us, ms, out, jd):
     for k in range(6):
         ks.grf[i, k] = out[O_GRF + k]
     g = ks.aid[i]
-    fx, fy, mz = aid_trunk_loads(xs[1], xs[2], xs[9], xs[10], xs[11], ks.aid_pack, 0)
+    fx, fy, mz = aid_trunk_loads(xs[Y], xs[PITCH], xs[VX], xs[VY], xs[VPITCH], ks.aid_pack, 0)
     fx *= g
     fy *= g
     mz *= g
-    ks.aidq[i, 0] = fx
-    ks.aidq[i, 1] = fy
-    ks.aidq[i, 2] = mz
-    ks.aidq[i, 3] = fx * xs[9] + fy * xs[10] + mz * xs[11]
+    ks.aidq[i, AID.fx] = fx
+    ks.aidq[i, AID.fy] = fy
+    ks.aidq[i, AID.mz] = mz
+    ks.aidq[i, AID.power] = fx * xs[VX] + fy * xs[VY] + mz * xs[VPITCH]
     low = np.inf
-    if xs[1] < _CONTACT_CHECK_HIP_M:
+    if xs[Y] < _CONTACT_CHECK_HIP_M:
         for r in _NON_FOOT_ROWS:
             low = min(low, out[r])
     return low
@@ -263,7 +268,7 @@ def _step(ks, st, i, action, prev_action, steps, terms):
     if t[i] >= ks.change_time[i]:
         ks.target[i] = ks.target_next[i]
         ks.change_time[i] = np.inf
-    ks.v_est[i] += ks.alpha * (y[i, 9] - ks.v_est[i])
+    ks.v_est[i] += ks.alpha * (y[i, VX] - ks.v_est[i])
     low = ks.low[i] if ks.prepared[0] else _evaluate(ks, y, u, i, ks.xs, ks.us, ks.ms, ks.out, ks.jd)
     vt = ks.target[i]
     eff = 0.0
@@ -273,19 +278,19 @@ def _step(ks, st, i, action, prev_action, steps, terms):
     sm = 0.0
     for j in range(na):
         sm += (action[i, j] - prev_action[i, j]) ** 2
-    fx, fy, mz, pw = ks.aidq[i, 0], ks.aidq[i, 1], ks.aidq[i, 2], ks.aidq[i, 3]
+    fx, fy, mz, pw = ks.aidq[i, AID.fx], ks.aidq[i, AID.fy], ks.aidq[i, AID.mz], ks.aidq[i, AID.power]
     terms[i, TERM.reward_speed] = -ks.w_speed * min(abs(ks.v_est[i] - vt) / vt, 1.0)
     terms[i, TERM.reward_alive] = ks.w_alive
     terms[i, TERM.reward_effort] = -ks.w_effort * (eff / nu)
     terms[i, TERM.reward_aid_work] = -ks.w_aid_work * max(pw, 0.0) / bw
     terms[i, TERM.reward_aid_force] = -ks.w_aid_force * (abs(fx) + abs(fy) + abs(mz)) / bw
     terms[i, TERM.reward_smooth] = -ks.w_smooth * (sm / na) / 4.0
-    pitch = y[i, 2]
+    pitch = y[i, PITCH]
     if pitch > ks.pitch_backward_limit:
         return FIRST_TASK_CODE  # TERMINATIONS' order
     if pitch < ks.pitch_forward_limit:
         return FIRST_TASK_CODE + 1
-    if y[i, 1] < ks.min_hip_height:
+    if y[i, Y] < ks.min_hip_height:
         return FIRST_TASK_CODE + 2
     if low <= 0.0:
         return FIRST_TASK_CODE + 3
@@ -303,16 +308,16 @@ def _observe(ks, st, i, prev_action, obs, info):
     y = st.y
     rg = ks.rg_rows
     nj = layout.NJOINTS
-    obs[i, BODY.hip_height] = y[i, 1]
-    obs[i, BODY.trunk_pitch] = y[i, 2]
-    obs[i, BODY.forward_speed] = y[i, 9]
-    obs[i, BODY.vertical_speed] = y[i, 10]
-    obs[i, BODY.pitch_rate] = y[i, 11]
+    obs[i, BODY.hip_height] = y[i, Y]
+    obs[i, BODY.trunk_pitch] = y[i, PITCH]
+    obs[i, BODY.forward_speed] = y[i, VX]
+    obs[i, BODY.vertical_speed] = y[i, VY]
+    obs[i, BODY.pitch_rate] = y[i, VPITCH]
     for j in range(nj):
-        obs[i, BODY.R_hip_angle + j] = y[i, 3 + j]
-        obs[i, BODY.R_hip_speed + j] = y[i, 12 + j]
-    obs[i, BODY.R_foot_load] = ks.grf[i, 1] / ks.bw
-    obs[i, BODY.L_foot_load] = ks.grf[i, 4] / ks.bw
+        obs[i, BODY.R_hip_angle + j] = y[i, layout.TRUNK_Q.stop + j]
+        obs[i, BODY.R_hip_speed + j] = y[i, layout.TRUNK_QDOT.stop + j]
+    obs[i, BODY.R_foot_load] = ks.grf[i, GRF.R_fy] / ks.bw
+    obs[i, BODY.L_foot_load] = ks.grf[i, GRF.L_fy] / ks.bw
     for c in range(rg.shape[0]):
         for k in range(4):
             obs[i, N_BODY_OBS + 4 * c + k] = y[i, rg[c] + k]
@@ -322,8 +327,8 @@ def _observe(ks, st, i, prev_action, obs, info):
     obs[i, o + TASK.aid_level] = ks.aid[i]
     for k in range(prev_action.shape[1]):
         obs[i, o + len(TASK) + k] = prev_action[i, k]
-    info[i, INFO.aid_power_w] = ks.aidq[i, 3]
-    info[i, INFO.distance_m] = y[i, 0]
+    info[i, INFO.aid_power_w] = ks.aidq[i, AID.power]
+    info[i, INFO.distance_m] = y[i, X]
 
 
 def _action_names(groups: tuple[str, ...]) -> tuple[str, ...]:
