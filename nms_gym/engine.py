@@ -38,7 +38,7 @@ from ._compile import announce_compilation
 from ._limits import MAX_EPISODE_STEPS
 from ._structs import kernel_for
 from .body import layout
-from .impairments import ImpairmentTarget, build_impairments
+from .impairments import CALIBRATIONS, ImpairmentTarget, build_impairments
 from .loop import ClosedLoop, LoopModifiers
 from .neural.command import N_COMMAND, write_packed
 from .tasks import (
@@ -85,6 +85,9 @@ class EngineConfig:
             the task's own (``Task.upper_controller``), else ``"agent"``.
         dopamine: the basal ganglia's dopamine level in [0, 1] (``"bg"`` only); None = the task parameters'
             ``dopamine`` if they have one, else 1 (healthy).
+        pushes: random trunk pushes (:class:`RandomPushes`) or None.
+        pd_calibration: the impairments' magnitude calibration (``nms_gym/impairments/calibrations/<name>.toml``, ""
+            = ``magnitudes.toml`` itself); None = the network's (``LoopConfig.pd_calibration``).
     """
 
     task: str
@@ -96,6 +99,7 @@ class EngineConfig:
     upper_controller: str | None = None
     dopamine: float | None = None
     pushes: RandomPushes | None = None
+    pd_calibration: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -189,6 +193,10 @@ def _check_config(n: Any, cfg: EngineConfig) -> None:
     if cfg.task_params is not None and not isinstance(cfg.task_params, Mapping):
         raise ValueError(f"task: expected a mapping of the task's parameters (its TOML's keys) or None, got "
                          f"{cfg.task_params!r}")  # fmt: skip
+    cal = cfg.pd_calibration
+    if cal is not None and (not isinstance(cal, str) or (cal and cal not in CALIBRATIONS)):
+        raise ValueError(f"pd_calibration: expected None (the network's), '' (magnitudes.toml) or one of "
+                         f"{list(CALIBRATIONS)}, got {cal!r}")  # fmt: skip
     es = cfg.episode_steps
     if es is not None and (isinstance(es, bool) or not isinstance(es, int | np.integer)
                            or not 1 <= es <= MAX_EPISODE_STEPS):  # fmt: skip
@@ -271,7 +279,8 @@ class Engine:
         base = ClosedLoop(loop_cfg)
         self.target = ImpairmentTarget(
             flexors=base.flexor_muscles, extensors=base.extensor_muscles, n_cpg=base.n_cpg,
-            substep_dt=loop_cfg.substep, control_dt=cfg.control_dt, calibration=loop_cfg.pd_calibration,
+            substep_dt=loop_cfg.substep, control_dt=cfg.control_dt,
+            calibration=loop_cfg.pd_calibration if cfg.pd_calibration is None else cfg.pd_calibration,
         )  # fmt: skip
         self.impairments = build_impairments(cfg.impairments, self.target)
         body_params = base.body.params

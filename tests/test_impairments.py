@@ -192,7 +192,11 @@ def test_network_calibration_replaces_only_its_values(tmp_path, monkeypatch):
     engine's target for the v1 network carries it, so profiles built by name use it."""
     from nms_gym.impairments import base
 
-    assert base.CALIBRATIONS == ("hip_swing_v1",)
+    assert base.CALIBRATIONS == ("hip_swing_v1", "hip_swing_v1_grid")
+    grid = (PKG / "calibrations" / "hip_swing_v1_grid.toml").read_text()
+    for line in grid.splitlines():
+        if "=" in line and not line.lstrip().startswith("#"):
+            assert re.search(r"#.*\[calibrated v1( grid)?\]", line), f"no source tag: {line}"
     text = (PKG / "calibrations" / "hip_swing_v1.toml").read_text()
     for line in text.splitlines():
         if "=" in line and not line.lstrip().startswith("#"):
@@ -529,3 +533,54 @@ def test_registry_consistent():
     assert set(IMPAIRMENT_NAMES) == set(IMPAIRMENTS)
     for name, cls in IMPAIRMENTS.items():
         assert cls.name == name and issubclass(cls, Impairment)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# the PD direction over the commands (issue 25 item 5): nms_gym/HipSwing-PD-*-v2
+_GRID = [(s, a) for s in (8, 10, 12, 13, 14, 15, 16, 18, 20) for a in (0.8, 1.0, 1.2)]
+
+
+def _grid_rom(env_id: str, seeds: int, steps: int, seed: int, commands=_GRID) -> dict[str, np.ndarray]:
+    """(len(commands), seeds) clinical hip ROM and cycle-time CV of ``env_id`` under each constant command
+    (σs, α_MLR; i_inj 0, θ_MLR 0), one sub-env per command and seed, ``steps`` control steps."""
+    import gymnasium as gym
+
+    from nms_gym.neural.command import COMMAND_HIGH, COMMAND_LOW
+
+    n = len(commands) * seeds
+    cmd = np.array([[0.0, s, a, 0.0] for (s, a) in commands for _ in range(seeds)])
+    action = (2 * (cmd - COMMAND_LOW) / (COMMAND_HIGH - COMMAND_LOW) - 1).astype(np.float32)
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", max_episode_steps=steps)
+    venv.reset(seed=seed)
+    for _ in range(steps):
+        *_, info = venv.step(action)
+    return {m: info[f"clinical_{m}"].reshape(len(commands), seeds) for m in ("hip_rom_rad", "cycle_time_cv")}
+
+
+@pytest.mark.slow
+def test_pd_v2_lowers_the_hip_rom_at_every_command_of_the_grid_where_v1_reverses():
+    """On 27 constant commands (σs 8–20 × α_MLR 0.8–1.2), seed 7 (not one of the calibration's), 40 s: every -v2
+    profile lowers the per-cycle hip ROM at every command (by ≥ 0.5 %) and raises the cycle-time CV; the -v1
+    moderate profile (calibrations/hip_swing_v1.toml) raises the ROM at some command (why -v2 exists)."""
+    healthy = _grid_rom("nms_gym/HipSwing-v1", 1, 2000, 7)
+    for profile in ("mild", "moderate", "severe"):
+        pd = _grid_rom(f"nms_gym/HipSwing-PD-{profile}-v2", 1, 2000, 7)
+        change = pd["hip_rom_rad"][:, 0] / healthy["hip_rom_rad"][:, 0] - 1.0
+        worst = int(np.argmax(change))
+        assert change.max() <= -0.005, (profile, _GRID[worst], change.max())
+        assert np.all(pd["cycle_time_cv"] > healthy["cycle_time_cv"]), profile
+    with pytest.warns(DeprecationWarning, match="upgrading to version `v2`"):  # (Gymnasium: a newer version exists)
+        v1 = _grid_rom("nms_gym/HipSwing-PD-moderate-v1", 1, 2000, 7)
+    assert (v1["hip_rom_rad"][:, 0] / healthy["hip_rom_rad"][:, 0]).max() > 1.0
+
+
+@pytest.mark.slow
+def test_pd_v2_profiles_at_the_papers_command_meet_the_clinical_bands():
+    """The paper's command (σs 10, α_MLR 1), 3 seeds × 100 s (the severe profile's freezing episodes come once per
+    30 s), paired with healthy: mild −10…−15 %, moderate −15…−25 %, severe −25…−30 % hip ROM
+    (docs/notes/pd_and_validation.md §1.2; the README's table)."""
+    paper = [(10, 1.0)]
+    healthy = _grid_rom("nms_gym/HipSwing-v1", 3, 5000, 100, paper)["hip_rom_rad"].mean()
+    for profile, (lo, hi) in (("mild", (-0.15, -0.10)), ("moderate", (-0.25, -0.15)), ("severe", (-0.30, -0.25))):
+        rom = _grid_rom(f"nms_gym/HipSwing-PD-{profile}-v2", 3, 5000, 100, paper)["hip_rom_rad"].mean()
+        assert lo <= rom / healthy - 1.0 <= hi, (profile, rom / healthy - 1.0)

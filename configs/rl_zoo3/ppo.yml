@@ -22,6 +22,9 @@ nms_gym/HipSwing-PD-moderate-v1: *hip_swing
 nms_gym/HipSwing-PD-severe-v1: *hip_swing
 nms_gym/HipSwing-PD-tremor-v1: *hip_swing
 nms_gym/HipSwing-PD-freezing-v1: *hip_swing
+nms_gym/HipSwing-PD-mild-v2: *hip_swing
+nms_gym/HipSwing-PD-moderate-v2: *hip_swing
+nms_gym/HipSwing-PD-severe-v2: *hip_swing
 nms_gym/HipSwing-v0: *hip_swing
 nms_gym/HipSwing-PD-mild-v0: *hip_swing
 nms_gym/HipSwing-PD-moderate-v0: *hip_swing

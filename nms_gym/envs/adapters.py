@@ -86,6 +86,9 @@ class NmsEnv(gym.Env):
         upper_controller: ``"agent"`` (the action is the CPG command) or ``"bg"`` (the basal ganglia in between, the
             action the cortical drive; :mod:`nms_gym.upper`); None = the task's own.
         dopamine: the basal ganglia's dopamine level in [0, 1] (with ``"bg"``); None = the task's or 1.
+        pushes: random trunk pushes (:class:`~nms_gym.engine.RandomPushes`) or None.
+        pd_calibration: the impairments' magnitude calibration (``nms_gym/impairments/calibrations``); None = the
+            network's (the ``-PD-…-v2`` hip-swing ids pass ``"hip_swing_v1_grid"``).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array", "human"], "render_fps": round(1.0 / CONTROL_DT)}
@@ -105,6 +108,7 @@ class NmsEnv(gym.Env):
         upper_controller: str | None = None,
         dopamine: float | None = None,
         pushes: RandomPushes | None = None,
+        pd_calibration: str | None = None,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -114,7 +118,7 @@ class NmsEnv(gym.Env):
         _check_initial_noise(initial_noise)
         name = task_name or type(self).task_name
         self._cfg = EngineConfig(name, control_dt, substep, impairments, _merge_task_params(task, initial_noise),
-                                 episode_steps, upper_controller, dopamine, pushes)  # fmt: skip
+                                 episode_steps, upper_controller, dopamine, pushes, pd_calibration)  # fmt: skip
         self._engine = Engine(1, self._cfg)
         self.metadata = {**self.metadata, "render_fps": 1.0 / control_dt}
         self.action_space = _action_space(self._engine)
@@ -285,6 +289,7 @@ class NmsVectorEnv(VectorEnv):
         upper_controller: str | None = None,
         dopamine: float | None = None,
         pushes: RandomPushes | None = None,
+        pd_calibration: str | None = None,
     ):
         if render_mode is not None:
             raise ValueError("render_mode: the vector env does not render; render a single env instead")
@@ -296,7 +301,7 @@ class NmsVectorEnv(VectorEnv):
         self.autoreset_mode = _autoreset_mode(autoreset_mode)
         name = task_name or type(self).task_name
         self._cfg = EngineConfig(name, control_dt, substep, impairments, _merge_task_params(task, initial_noise),
-                                 max_episode_steps, upper_controller, dopamine, pushes)  # fmt: skip
+                                 max_episode_steps, upper_controller, dopamine, pushes, pd_calibration)  # fmt: skip
         self._engine = Engine(num_envs, self._cfg)
         self.num_envs = num_envs
         self.max_episode_steps = max_episode_steps

@@ -68,6 +68,7 @@ _TEMPLATE = r"""<<TITLE>>
     | ``control_dt`` | 0.02 | control period (s); a multiple of the substep |
     | ``substep`` | None | integrator substep (s); None = the loop file's 1 ms (2 ms is ~2x faster, 0.02 rad less accurate) |
     | ``impairments`` | None | PD profile name (``"mild"``, ``"moderate"``, ``"severe"``, ``"tremor"`` …), a path, or a list |
+    | ``pd_calibration`` | None | the impairments' magnitude calibration (``nms_gym/impairments/calibrations``; None = the network's, ``""`` = ``magnitudes.toml``); the ``-PD-…-v2`` ids pass ``"hip_swing_v1_grid"`` |
     | ``task`` | None | overrides of the task parameters, e.g. ``{"w_effort": 0.0, "period_range": [1.0, 1.2]}`` |
     | ``initial_noise`` | None | rad, half-width of the initial hip/knee perturbation; None = the task file's 0.05 |
     | ``episode_steps`` | 1000 | the episode length the env assumes when it puts the clinical metrics in the last step's ``info`` (registered equal to ``max_episode_steps``; truncation itself is Gymnasium's ``TimeLimit``'s, which the env cannot see: under another limit wrap it, ``nms_gym.envs.EpisodeMetrics(gym.make(id, max_episode_steps=N))``, or pass both, ``gym.make(id, max_episode_steps=N, episode_steps=N)``); ``env.unwrapped.engine.end_info(0)`` gives them at any time |
@@ -127,6 +128,9 @@ HipSwingV1Env.__doc__ = _doc(
       both together). Same spaces, reward, task parameters and episode length as v0. In nms_gym 0.4 the optional
       ``upper_controller="bg"`` follows the revised circuit of ``nms_gym/DBS-v1`` (rates after the sources, a
       pattern-sensitive GPi → MLR readout): the default env (``upper_controller="agent"``) is bit-identical.
+      ``nms_gym/HipSwing-PD-{mild,moderate,severe}-v2`` (nms_gym 0.5): this env with the PD profiles calibrated so
+      that they lower the hip's range of motion at every command of a 27-command grid (``-v1``'s raised it at
+      σs 14–15; docs/environments.md); the ``-v1`` PD ids are unchanged.
     * v0 (nms_gym 0.1): initial version, registered unchanged (bit-identical trajectories) for the published results.""",
 )
 

@@ -22,6 +22,10 @@ ENV_VARIANTS: dict[str, dict] = {
     "nms_gym/HipSwing-PD-severe-v1": {"impairments": "severe"},
     "nms_gym/HipSwing-PD-tremor-v1": {"impairments": "tremor"},
     "nms_gym/HipSwing-PD-freezing-v1": {"impairments": "freezing"},
+    # v2 PD: the same profiles with magnitudes whose direction holds over the commands (calibrations/hip_swing_v1_grid)
+    "nms_gym/HipSwing-PD-mild-v2": {"impairments": "mild", "pd_calibration": "hip_swing_v1_grid"},
+    "nms_gym/HipSwing-PD-moderate-v2": {"impairments": "moderate", "pd_calibration": "hip_swing_v1_grid"},
+    "nms_gym/HipSwing-PD-severe-v2": {"impairments": "severe", "pd_calibration": "hip_swing_v1_grid"},
     # v0: the first version (the toe strikes the ground), registered unchanged for the results published with it
     "nms_gym/HipSwing-v0": {},
     "nms_gym/HipSwing-PD-mild-v0": {"impairments": "mild"},
@@ -35,7 +39,7 @@ ENV_VARIANTS: dict[str, dict] = {
 #: registered ids -> the classes of ``nms_gym.envs`` they make: ``<name>Env`` and ``<name>VectorEnv``.
 ENTRY_POINTS: dict[str, str] = {
     i: "DBS" if i.startswith("nms_gym/DBS") else "Walk" if i.startswith("nms_gym/Walk") else
-    "HipSwingV1" if i.endswith("-v1") else "HipSwing" for i in ENV_VARIANTS
+    "HipSwingV1" if i.endswith(("-v1", "-v2")) else "HipSwing" for i in ENV_VARIANTS
 }
 
 

@@ -13,6 +13,7 @@ for each impairment in order; ``imp.state_info()`` gives per-env values to log. 
 """
 
 from .base import (
+    CALIBRATIONS,
     SEVERITIES,
     SIGMA_S_FLOOR,
     Impairment,
@@ -46,6 +47,7 @@ from .library import (
 )
 
 __all__ = [
+    "CALIBRATIONS",
     "IMPAIRMENTS",
     "IMPAIRMENT_NAMES",
     "PROFILE_NAMES",
