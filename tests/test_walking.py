@@ -253,6 +253,29 @@ def test_the_packaged_walker_walks_60_s_with_its_aid_and_meets_the_gait_targets(
         assert lo <= m[k] <= hi, (k, m[k])
     # the aid (its guidance towards 1.1 m/s) takes some energy out and puts a little in
     assert -20.0 < m["aid_work_j_per_stride"] < -5.0 and m["aid_positive_work_j_per_stride"] < 4.0
+    # what the aid's parts do and how the gait pushes off and lands (issue 23's honest measures; the walker as
+    # measured, against humans: ankle 15-20 deg plantarflexed at toe-off, knee 0-5 deg at heel strike, GRF valley
+    # 0.6-0.85 BW with the second peak at 65-90 % of stance — not met, reported)
+    shares = {"harness_impulse_pct_bw": (1.10, 0.05), "guidance_impulse_n_s_per_stride": (-6.28, 0.2),
+              "guidance_positive_work_j_per_stride": (3.59, 0.2), "pitch_moment_rms_n_m": (24.57, 0.3),
+              "ankle_plantarflexion_toe_off_deg": (-3.89, 0.3), "knee_flexion_heel_strike_deg": (23.45, 0.3),
+              "grf_valley_bw": (0.554, 0.01), "grf_second_peak_pct_stance": (58.2, 1.0)}  # fmt: skip
+    for k, (v, tol) in shares.items():
+        assert m[k] == pytest.approx(v, abs=tol), (k, m[k])
+    assert math.isnan(m["stationarity_pct"])  # (a minute: no second and last minute to compare)
+
+
+@pytest.mark.slow
+def test_stationarity_tells_a_limit_cycle_from_a_slow_transient():
+    """Over 200 s the walker at aid 0.7 keeps its speed, stride and hip ROM within 0.74 % from the second to the last
+    minute (a limit cycle); at its default aid 1 the same 200 s end at 180 s (the slow transient of issue 23: a
+    hamstrings CE length reaches 0), where no stationarity is defined."""
+    steady = simulate_walk(WalkExperiment(duration_s=200.0, aid=0.7, sample_dt=0.01))
+    m = walk_metrics(steady)
+    assert not steady.fell and m["stationarity_pct"] == pytest.approx(0.742, abs=0.3)
+    drifting = simulate_walk(WalkExperiment(duration_s=200.0, aid=1.0, sample_dt=0.01))
+    assert drifting.fell and 175.0 < drifting.walked_s < 186.0, drifting.walked_s
+    assert math.isnan(walk_metrics(drifting)["stationarity_pct"])
 
 
 def test_without_aid_the_walker_falls_and_the_fall_is_reported():
@@ -361,6 +384,9 @@ def test_a_run_without_a_gait_is_not_walking_and_the_lowest_aid_is_searched_down
     assert not still.fell
     assert not walks(still, m)
     assert lowest_aid(WalkExperiment(), levels=(1.0, 0.9, 0.2), duration_s=20.0) == 0.9
+    from nms_gym.studies.walking import AID_LEVELS
+
+    assert AID_LEVELS[:3] == (1.0, 0.95, 0.9) and AID_LEVELS[-1] == 0.0 and len(AID_LEVELS) == 21  # steps of 0.05
 
 
 def test_stepping_on_the_harness_is_not_walking():

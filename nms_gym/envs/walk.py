@@ -123,7 +123,7 @@ def _doc() -> str:
     guidance towards 1.1 m/s) acts at a level ``aid`` in [0, 1] per episode. Each control step (20 ms) the agent sets
     the descending commands of the CPGs and must walk at a target speed, staying up, with little muscle effort and
     needing as little of the aid as it can. Under the constant neutral command the walker walks 60 s at aid 1
-    (1.14 m/s) and down to aid 0.4; without the aid it falls within a second.
+    (1.14 m/s) and down to aid 0.35; without the aid it falls within a second.
 
     ## Action Space
     ``Box(-1, 1, (4·G,), float32)``: G command groups of the four fields below (``command_mode``: ``"shared"`` G = 1,

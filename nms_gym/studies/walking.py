@@ -23,12 +23,13 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from .._limits import check_recording
 from ..body import layout
-from ..body.aid import AidParams, aid_work
+from ..body.aid import AidParams, aid_loads, aid_work
 from ..body.kernels import NOUT as BODY_NOUT
 from ..gait import GaitEvents, GaitRecording, detect_events, gait_metrics, gait_reference
 from ..loop import ClosedLoop, LoopConfig
@@ -56,9 +57,14 @@ WALK_METRIC_NAMES = (
     "walked_s", "fell", "speed_m_s", "stride_time_s", "stride_time_cv_pct", "stride_length_m", "cadence_steps_min",
     "swing_pct", "double_support_pct", "hip_rom_deg", "knee_peak_flexion_deg", "ankle_rom_deg", "grf_first_peak_bw",
     "grf_second_peak_bw", "corr_hip", "corr_knee", "corr_ankle", "n_strides", "aid_level", "aid_work_j_per_stride",
-    "aid_positive_work_j_per_stride",
+    "aid_positive_work_j_per_stride", "harness_impulse_pct_bw", "guidance_impulse_n_s_per_stride",
+    "guidance_positive_work_j_per_stride", "pitch_moment_rms_n_m", "ankle_plantarflexion_toe_off_deg",
+    "knee_flexion_heel_strike_deg", "grf_valley_bw", "grf_second_peak_pct_stance", "stationarity_pct",
 )  # fmt: skip
-"""The keys of :func:`walk_metrics` (the CLI adds ``lowest_aid_walking_60s``)."""
+"""The keys of :func:`walk_metrics` (the CLI adds ``lowest_aid_walking_60s``). What each means: :func:`walk_metrics`."""
+
+STATIONARITY_WINDOW_S = 60.0
+"""s, the windows of ``stationarity_pct``: the second minute against the last minute (runs of at least 3 minutes)."""
 
 
 DEFAULT_SETTLE_S = 5.0
@@ -275,13 +281,29 @@ def _trim(a: np.ndarray, n: int) -> np.ndarray:
 
 def walk_metrics(run: WalkRun) -> dict[str, float]:
     """The gait metrics of a walk (:data:`WALK_METRIC_NAMES`; NaN where undefined, e.g. fewer than the strides
-    :mod:`nms_gym.gait` needs after ``settle_s``)."""
+    :mod:`nms_gym.gait` needs after ``settle_s``), over the strides after ``settle_s``:
+
+    * the gait (:func:`nms_gym.gait.gait_metrics`): speed, stride, cadence, swing and double support, joint ranges,
+      the vertical GRF's peaks (the maxima of the first and second half of each stance), correlations with result21;
+    * the vertical GRF's shape (:func:`grf_shape`): ``grf_valley_bw``, the mean of each stance's minimum between its
+      two peaks (BW), and ``grf_second_peak_pct_stance``, where in the stance the second peak is (%);
+    * push-off and landing (:func:`joint_events`): ``ankle_plantarflexion_toe_off_deg`` (+ = plantarflexed) and
+      ``knee_flexion_heel_strike_deg`` (+ = flexed), means over the toe-offs and heel strikes of both feet;
+    * the aid's share (:func:`aid_shares`): its work and positive work per stride, ``harness_impulse_pct_bw`` (the
+      harness's vertical impulse in % of the body weight's), ``guidance_impulse_n_s_per_stride`` (the horizontal
+      guidance's net impulse, + forward: a tow) and ``guidance_positive_work_j_per_stride``,
+      ``pitch_moment_rms_n_m`` (the pitch stabiliser's RMS moment); 0 without an aid;
+    * ``stationarity_pct``: the largest relative change (%) of speed, stride length and hip ROM from the second minute
+      to the last minute (:data:`STATIONARITY_WINDOW_S`; NaN for runs shorter than three minutes).
+    """
     keep = run.settled
     values: dict[str, float] = dict.fromkeys(WALK_METRIC_NAMES, math.nan)
     aid = run.aid
     values.update(walked_s=run.walked_s, fell=float(run.fell), aid_level=0.0 if aid is None else aid.aid)
     if aid is None or aid.aid == 0:
-        values["aid_work_j_per_stride"] = values["aid_positive_work_j_per_stride"] = 0.0
+        for k in ("aid_work_j_per_stride", "aid_positive_work_j_per_stride", "harness_impulse_pct_bw",
+                  "guidance_impulse_n_s_per_stride", "guidance_positive_work_j_per_stride", "pitch_moment_rms_n_m"):
+            values[k] = 0.0  # fmt: skip
     if keep.sum() < 2:
         values["n_strides"] = 0.0
         return values
@@ -292,14 +314,93 @@ def walk_metrics(run: WalkRun) -> dict[str, float]:
     for k in WALK_METRIC_NAMES:
         if k in m:
             values[k] = m[k]
+    values.update(grf_shape(rec, ev))
+    values.update(joint_events(rec, ev))
+    hs = ev.right.heel_strikes
+    hs = hs[(hs >= t[0]) & (hs <= t[-1])]
     if aid is not None and aid.aid > 0:
-        hs = ev.right.heel_strikes
-        hs = hs[(hs >= t[0]) & (hs <= t[-1])]
         w = aid_work(t, xs, aid, run.loop.body.params, heel_strikes=hs if hs.size >= 2 else None)
         if hs.size >= 2:
             values["aid_work_j_per_stride"] = float(np.mean(w.stride_work))
             values["aid_positive_work_j_per_stride"] = float(np.mean(w.stride_positive_work))
+        values.update(aid_shares(t, xs, aid, run.loop.body.params, hs))
+    values["stationarity_pct"] = _stationarity(run)
     return values
+
+
+def grf_shape(rec: GaitRecording, ev: GaitEvents) -> dict[str, float]:
+    """The vertical GRF's valley and second peak over the complete stances of both feet: each stance's first peak
+    (maximum of its first half), second peak (maximum of its second half) and the minimum between them; returns the
+    mean valley (BW) and the mean position of the second peak (% of the stance from heel strike)."""
+    valleys, where = [], []
+    for foot, grf in ((ev.right, rec.grf_right), (ev.left, rec.grf_left)):
+        fy = grf[:, 1] / ev.body_weight_n
+        for hs, to, s_c, e_c in zip(foot.contact_start, foot.contact_end, foot.start_censored, foot.end_censored,
+                                    strict=True):  # fmt: skip
+            inside = (rec.t >= hs) & (rec.t <= to)
+            if s_c or e_c or inside.sum() < 5:
+                continue
+            ts, f = rec.t[inside], fy[inside]
+            half = int(np.searchsorted(ts, 0.5 * (hs + to)))
+            if half < 1 or half >= f.size - 1:
+                continue
+            i1 = int(np.argmax(f[:half]))
+            i2 = half + int(np.argmax(f[half:]))
+            valleys.append(float(f[i1 : i2 + 1].min()))
+            where.append(float(100.0 * (ts[i2] - hs) / (to - hs)))
+    return {"grf_valley_bw": float(np.mean(valleys)) if valleys else math.nan,
+            "grf_second_peak_pct_stance": float(np.mean(where)) if where else math.nan}  # fmt: skip
+
+
+def joint_events(rec: GaitRecording, ev: GaitEvents) -> dict[str, float]:
+    """Push-off and landing: the ankle's plantarflexion at toe-off (deg, + plantarflexed; gait2de's ankle angle is +
+    for dorsiflexion) and the knee's flexion at heel strike (deg, + flexed; gait2de's knee angle is − for flexion),
+    means over both feet's events (NaN without joint angles or events)."""
+    if rec.joint_angles is None:
+        return {"ankle_plantarflexion_toe_off_deg": math.nan, "knee_flexion_heel_strike_deg": math.nan}
+    ankles, knees = [], []
+    for foot, side in ((ev.right, 0), (ev.left, 1)):
+        q = rec.joint_angles[:, 3 * side : 3 * side + 3]
+        ankles += [-math.degrees(float(np.interp(to, rec.t, q[:, 2]))) for to in foot.toe_offs]
+        knees += [-math.degrees(float(np.interp(hs, rec.t, q[:, 1]))) for hs in foot.heel_strikes]
+    return {"ankle_plantarflexion_toe_off_deg": float(np.mean(ankles)) if ankles else math.nan,
+            "knee_flexion_heel_strike_deg": float(np.mean(knees)) if knees else math.nan}  # fmt: skip
+
+
+def aid_shares(t: np.ndarray, xs: np.ndarray, aid: AidParams, body: Any, heel_strikes: np.ndarray) -> dict[str, float]:
+    """What the aid's three parts did over a recording ``t`` (K,) s, ``xs`` (K, 50): the harness's vertical impulse in %
+    of the body weight's over the same time, the horizontal guidance's net impulse (N s, + forward) and positive work
+    (J) per stride between the first and last of ``heel_strikes`` (NaN with fewer than two), and the pitch
+    stabiliser's RMS moment (N m) over the samples."""
+    q = aid_loads(xs, aid, body)
+    fx, fy, mz = q[:, 0], q[:, 1], q[:, 2]
+    span = float(t[-1] - t[0])
+    out = {"harness_impulse_pct_bw": float(100.0 * np.trapezoid(fy, t) / (body.body_weight * span)),
+           "pitch_moment_rms_n_m": float(np.sqrt(np.mean(mz**2))),
+           "guidance_impulse_n_s_per_stride": math.nan, "guidance_positive_work_j_per_stride": math.nan}  # fmt: skip
+    if heel_strikes.size >= 2:
+        w = (t >= heel_strikes[0]) & (t <= heel_strikes[-1])
+        n = heel_strikes.size - 1
+        out["guidance_impulse_n_s_per_stride"] = float(np.trapezoid(fx[w], t[w]) / n)
+        out["guidance_positive_work_j_per_stride"] = float(np.trapezoid(np.maximum(fx[w] * xs[w, 9], 0.0), t[w]) / n)
+    return out
+
+
+def _stationarity(run: WalkRun) -> float:
+    """``stationarity_pct`` (:func:`walk_metrics`): NaN unless the run lasted three windows without a fall."""
+    w = STATIONARITY_WINDOW_S
+    if run.fell or run.walked_s < 3 * w:
+        return math.nan
+    end = run.t[-1]
+    windows = []
+    for lo, hi in ((w, 2 * w), (end - w, end)):
+        keep = (run.t >= lo) & (run.t < hi)
+        rec = GaitRecording.from_gait2de(run.t[keep], run.x[keep], run.grf[keep],
+                                         body_mass_kg=run.loop.body.params.body_mass)  # fmt: skip
+        windows.append(gait_metrics(rec, reference=gait_reference()).as_dict())
+    changes = [abs(b[k] / a[k] - 1.0) * 100.0 if a[k] else math.nan
+               for a, b in [windows] for k in ("speed_m_s", "stride_length_m", "hip_rom_deg")]  # fmt: skip
+    return float(max(changes)) if all(math.isfinite(c) for c in changes) else math.nan
 
 
 MIN_WALK_SPEED_M_S = 0.5
@@ -324,7 +425,11 @@ def walks(run: WalkRun, metrics: dict[str, float] | None = None) -> bool:
     return float(run.x[run.settled, 1].mean()) >= aid.height_ref
 
 
-def lowest_aid(exp: WalkExperiment, levels: tuple[float, ...] = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4, 0.2, 0.0),
+AID_LEVELS = tuple(round(1.0 - 0.05 * k, 2) for k in range(21))
+"""The levels :func:`lowest_aid` tries by default: 1, 0.95, …, 0 (steps of 0.05)."""
+
+
+def lowest_aid(exp: WalkExperiment, levels: tuple[float, ...] = AID_LEVELS,
                duration_s: float = 60.0) -> float | None:  # fmt: skip
     """The smallest of ``levels`` (tried from the largest down, stopping at the first that does not walk) at which
     ``exp`` walks (:func:`walks`) for ``duration_s``; None if even the largest does not."""
