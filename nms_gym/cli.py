@@ -166,6 +166,7 @@ def cmd_walk(args: argparse.Namespace) -> int:
     from .studies.walking import (
         WalkExperiment,
         command_sweep,
+        gait_under_aid,
         largest_push,
         lowest_aid,
         simulate_walk,
@@ -212,9 +213,11 @@ def cmd_walk(args: argparse.Namespace) -> int:
         pass
     extra: dict = {}
     if not args.quick:
-        metrics["lowest_aid_walking_60s"] = lowest_aid(exp)
+        metrics["lowest_aid_walking_60s"] = lowest_aid(exp)  # the legs did the work (walks)
+        metrics["lowest_aid_gait_60s"] = lowest_aid(exp, criterion=gait_under_aid)  # any gait, the aid's share free
         for name, direction in (("largest_push_forward_n", 1.0), ("largest_push_backward_n", -1.0)):
             metrics[name], metrics["push_time_s"] = largest_push(exp, direction)
+            metrics[f"{name}_under_aid"], _ = largest_push(exp, direction, criterion=gait_under_aid)
         rows = command_sweep(dataclasses.replace(exp, duration_s=30.0), sigma_s=tuple(args.sweep_sigma_s),
                              alpha_mlr=tuple(args.sweep_alpha_mlr))  # fmt: skip
         extra["command_sweep"] = rows

@@ -97,13 +97,13 @@ def test_the_walker_keeps_anti_phase_without_its_left_right_inhibition():
     assert text.count("weight = -2.725") == 2
     path = Path(__import__("tempfile").mkdtemp()) / "walk_no_lr.toml"
     path.write_text(text.replace("weight = -2.725", "weight = 0.0"))
-    from nms_gym.studies.walking import walks
+    from nms_gym.studies.walking import gait_under_aid
 
     speeds = []
     for net in ("walk", str(path)):
         run = simulate_walk(WalkExperiment(network=net, duration_s=30.0))
         m = walk_metrics(run)
-        assert walks(run, m), net
+        assert gait_under_aid(run, m), net
         assert _heel_strike_lag(run) == pytest.approx(0.5, abs=0.03), net
         speeds.append(m["speed_m_s"])
     assert speeds[0] == pytest.approx(1.179, abs=0.01) and speeds[1] == pytest.approx(0.982, abs=0.01)
@@ -222,11 +222,14 @@ def walk60():
 
 
 def test_the_packaged_walker_walks_60_s_with_its_aid_and_meets_the_gait_targets(walk60):
-    from nms_gym.studies.walking import walks
+    """A 60-s gait at the full aid that meets issue 14's gait targets — and that does not count as the legs walking
+    (issue 23): the pitch stabiliser's 24.6 N m RMS is above the 5 N m a walk may take from it."""
+    from nms_gym.studies.walking import aid_did_the_work, gait_under_aid, walks
 
     run, m = walk60
     assert not run.fell, run.fall_reason
-    assert walks(run, m)
+    assert gait_under_aid(run, m) and not walks(run, m)
+    assert aid_did_the_work(m) == ["pitch_moment_rms_n_m"]
     assert set(m) == set(WALK_METRIC_NAMES)
     assert m["n_strides"] >= 10
     # the legs alternate: the left heel strikes half a stride after the right
@@ -377,13 +380,14 @@ def test_a_run_without_a_gait_is_not_walking_and_the_lowest_aid_is_searched_down
     """alpha_MLR = 0 deletes the rhythm at pattern formation: the aided body does not fall (the pitch stabiliser and
     the harness hold it) but it does not walk either, and ``walks`` says so. The lowest aid that walks 20 s, of 1.0,
     0.9 and 0.2, is 0.9 (at 0.2 the walker falls within 1.9 s: measured, README)."""
-    from nms_gym.studies.walking import lowest_aid, walks
+    from nms_gym.studies.walking import gait_under_aid, lowest_aid, walks
 
     still = simulate_walk(WalkExperiment(duration_s=20.0, alpha_mlr=0.0))
     m = walk_metrics(still)
     assert not still.fell
-    assert not walks(still, m)
-    assert lowest_aid(WalkExperiment(), levels=(1.0, 0.9, 0.2), duration_s=20.0) == 0.9
+    assert not walks(still, m) and not gait_under_aid(still, m)
+    assert lowest_aid(WalkExperiment(), levels=(1.0, 0.9, 0.2), duration_s=20.0, criterion=gait_under_aid) == 0.9
+    assert lowest_aid(WalkExperiment(), levels=(1.0, 0.9, 0.2), duration_s=20.0) is None  # the aid holds the trunk
     from nms_gym.studies.walking import AID_LEVELS
 
     assert AID_LEVELS[:3] == (1.0, 0.95, 0.9) and AID_LEVELS[-1] == 0.0 and len(AID_LEVELS) == 21  # steps of 0.05
@@ -392,11 +396,26 @@ def test_a_run_without_a_gait_is_not_walking_and_the_lowest_aid_is_searched_down
 def test_stepping_on_the_harness_is_not_walking():
     """The same strides with the hip 10 cm lower (below the harness's 0.88 m rest height on average: the harness
     carries part of the weight) are not walking; the packaged walker's own run is (hip 0.905 m)."""
-    from nms_gym.studies.walking import walks
+    from nms_gym.studies.walking import gait_under_aid
 
     run = simulate_walk(WalkExperiment(duration_s=20.0))
     m = walk_metrics(run)
-    assert walks(run, m) and run.x[run.t >= 5.0, 1].mean() > 0.9
+    assert gait_under_aid(run, m) and run.x[run.t >= 5.0, 1].mean() > 0.9
     low = run.x.copy()
     low[:, 1] -= 0.1
-    assert not walks(dataclasses.replace(run, x=low), m)
+    assert not gait_under_aid(dataclasses.replace(run, x=low), m)
+
+
+def test_walks_counts_a_run_only_if_the_legs_did_the_work():
+    """Each of the four shares of the aid beyond its bound makes a gait not walking; within all four it walks."""
+    from nms_gym.studies.walking import LEG_WORK_BOUNDS, aid_did_the_work, walks
+
+    run = simulate_walk(WalkExperiment(duration_s=12.0))
+    m = walk_metrics(run)
+    within = {**m, **{k: 0.5 * v for k, v in LEG_WORK_BOUNDS.items()}}
+    assert aid_did_the_work(within) == [] and walks(run, within)
+    for k, bound in LEG_WORK_BOUNDS.items():
+        assert aid_did_the_work({**within, k: 1.01 * bound}) == [k]
+        assert not walks(run, {**within, k: 1.01 * bound}) and not walks(run, {**within, k: math.nan})
+    assert m["guidance_impulse_n_s_per_stride"] < 0.0 < m["pitch_moment_rms_n_m"] - LEG_WORK_BOUNDS[
+        "pitch_moment_rms_n_m"]  # (this run: the guidance brakes; the stabiliser holds the trunk)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,11 +39,14 @@ from ..neural.command import COMMAND
 
 __all__ = [
     "FALL_HIP_HEIGHT_M",
+    "LEG_WORK_BOUNDS",
     "MIN_WALK_SPEED_M_S",
     "WALK_METRIC_NAMES",
     "WalkExperiment",
     "WalkRun",
+    "aid_did_the_work",
     "gait_reference",
+    "gait_under_aid",
     "lowest_aid",
     "simulate_walk",
     "walk_metrics",
@@ -407,13 +411,31 @@ MIN_WALK_SPEED_M_S = 0.5
 """m/s: slower than this, a run that does not fall is not counted as walking (e.g. hanging in the harness)."""
 
 
-def walks(run: WalkRun, metrics: dict[str, float] | None = None) -> bool:
-    """Whether a run walked: no fall, and after ``settle_s`` a detected gait — at least one stride per 2 s (both feet
-    counted) and a speed of at least :data:`MIN_WALK_SPEED_M_S` — carried by the legs: the hip's mean height after
-    ``settle_s`` at least the harness's rest height (the aid's ``height_ref``, 0.88 m in ``walk.toml``, whatever
-    the aid level; below it the harness carries part of the weight on average), where there is a harness (aid level
-    and harness stiffness non-zero). (Without these conditions a body
-    hanging in the harness with its legs paddling, or stepping in a crouch on the harness, would count.)"""
+LEG_WORK_BOUNDS: dict[str, float] = {
+    "harness_impulse_pct_bw": 2.0,
+    "guidance_impulse_n_s_per_stride": 2.0,
+    "guidance_positive_work_j_per_stride": 5.0,
+    "pitch_moment_rms_n_m": 5.0,
+}
+"""The most the aid may do in a run that counts as walking (:func:`walks`; the metrics of :func:`walk_metrics`), each
+[design]: the harness carries at most 2 % of the body weight on average; the guidance tows by at most 2 N s per
+stride (2.4 % of the body's forward momentum at 1.1 m/s: no tow) and puts in at most 5 J per stride; the pitch
+stabiliser's moment is at most 5 N m RMS (a fifth of what it supplies to the packaged walker at the full aid,
+24.6 N m). A run of a body without aid meets them with zeros."""
+
+
+def aid_did_the_work(metrics: dict[str, float]) -> list[str]:
+    """The :data:`LEG_WORK_BOUNDS` that ``metrics`` (:func:`walk_metrics`) exceed (a NaN share exceeds its bound)."""
+    return [k for k, bound in LEG_WORK_BOUNDS.items() if not metrics[k] <= bound]
+
+
+def gait_under_aid(run: WalkRun, metrics: dict[str, float] | None = None) -> bool:
+    """Whether a run had a gait, whoever did the work: no fall, and after ``settle_s`` a detected gait — at least one
+    stride per 2 s (both feet counted) and a speed of at least :data:`MIN_WALK_SPEED_M_S` — with the hip's mean height
+    after ``settle_s`` at least the harness's rest height (the aid's ``height_ref``, 0.88 m in ``walk.toml``) where
+    there is a harness (below it the harness carries part of the weight on average). Without these conditions a body
+    hanging in the harness with its legs paddling, or stepping in a crouch on the harness, would count. The aid's
+    guidance and pitch stabiliser may do any share: :func:`walks` bounds them."""
     m = walk_metrics(run) if metrics is None else metrics
     need = max(1.0, (run.experiment.duration_s - run.experiment.settle) / 2.0)
     speed = m["speed_m_s"]
@@ -425,17 +447,26 @@ def walks(run: WalkRun, metrics: dict[str, float] | None = None) -> bool:
     return float(run.x[run.settled, 1].mean()) >= aid.height_ref
 
 
+def walks(run: WalkRun, metrics: dict[str, float] | None = None) -> bool:
+    """Whether the legs walked: a gait (:func:`gait_under_aid`) with the aid within :data:`LEG_WORK_BOUNDS` (its
+    harness impulse, the guidance's tow and positive work, the pitch stabiliser's moment), so that the legs, not the
+    aid, did the work (issue 23)."""
+    m = walk_metrics(run) if metrics is None else metrics
+    return gait_under_aid(run, m) and not aid_did_the_work(m)
+
+
 AID_LEVELS = tuple(round(1.0 - 0.05 * k, 2) for k in range(21))
 """The levels :func:`lowest_aid` tries by default: 1, 0.95, …, 0 (steps of 0.05)."""
 
 
-def lowest_aid(exp: WalkExperiment, levels: tuple[float, ...] = AID_LEVELS,
-               duration_s: float = 60.0) -> float | None:  # fmt: skip
-    """The smallest of ``levels`` (tried from the largest down, stopping at the first that does not walk) at which
-    ``exp`` walks (:func:`walks`) for ``duration_s``; None if even the largest does not."""
+def lowest_aid(exp: WalkExperiment, levels: tuple[float, ...] = AID_LEVELS, duration_s: float = 60.0,
+               criterion: Callable[..., bool] = walks) -> float | None:  # fmt: skip
+    """The smallest of ``levels`` (tried from the largest down, stopping at the first that fails) at which ``exp``
+    meets ``criterion`` (:func:`walks`, or :func:`gait_under_aid` for any gait) for ``duration_s``; None if even the
+    largest does not."""
     best = None
     for level in sorted(levels, reverse=True):
-        if not walks(simulate_walk(dataclasses.replace(exp, aid=level, duration_s=duration_s))):
+        if not criterion(simulate_walk(dataclasses.replace(exp, aid=level, duration_s=duration_s))):
             break
         best = level
     return best
@@ -599,25 +630,29 @@ def write_walk_gif(run: WalkRun, path: str | Path, seconds: float = 3.0, fps: in
 def command_sweep(exp: WalkExperiment, sigma_s: tuple[float, ...] = (), alpha_mlr: tuple[float, ...] = ()
                   ) -> list[dict[str, float]]:  # fmt: skip
     """Walk ``exp`` at each σs (α_MLR as in ``exp``) and at each α_MLR (σs as in ``exp``): one row per run with the
-    command, ``fell``, ``walked_s``, speed, stride length, stride time and cadence."""
+    command, ``walks`` (the legs did the work, :func:`walks`), ``gait`` (a gait under the aid, :func:`gait_under_aid`),
+    ``fell``, ``walked_s``, speed, stride length, stride time and cadence."""
     rows = []
     runs = [("sigma_s", v, dataclasses.replace(exp, sigma_s=v)) for v in sigma_s]
     runs += [("alpha_mlr", v, dataclasses.replace(exp, alpha_mlr=v)) for v in alpha_mlr]
     for knob, v, e in runs:
         run = simulate_walk(e)
         m = walk_metrics(run)
-        rows.append({"knob": knob, "value": v, "walks": float(walks(run, m)), **{k: m[k] for k in (
-            "fell", "walked_s", "speed_m_s", "stride_length_m", "stride_time_s", "cadence_steps_min")}})  # fmt: skip
+        rows.append({"knob": knob, "value": v, "walks": float(walks(run, m)), "gait": float(gait_under_aid(run, m)),
+                     **{k: m[k] for k in (
+                         "fell", "walked_s", "speed_m_s", "stride_length_m", "stride_time_s",
+                         "cadence_steps_min")}})  # fmt: skip
     return rows
 
 
 def largest_push(exp: WalkExperiment, direction: float,
                  forces: tuple[float, ...] = (25, 50, 100, 150, 200, 250, 300, 400, 500, 700, 1000),
-                 duration_s: float = 0.1, after_s: float = 10.0) -> tuple[float, float]:  # fmt: skip
+                 duration_s: float = 0.1, after_s: float = 10.0,
+                 criterion: Callable[..., bool] = walks) -> tuple[float, float]:  # fmt: skip
     """The largest of ``forces`` (N, tried upwards; ``direction`` +1 forward, −1 backward), applied for
-    ``duration_s`` at the first right mid-stance after ``exp.settle_s``, after which it still walks (:func:`walks`,
-    judged on the strides from 1 s after the push to ``after_s`` after it: no fall, a gait, >= 0.5 m/s, the legs
-    carrying the body); returns (that force or 0, the push time s). The push is an impulse (module docstring); the
+    ``duration_s`` at the first right mid-stance after ``exp.settle_s``, after which the run still meets
+    ``criterion`` (:func:`walks`, or :func:`gait_under_aid`; judged on the strides from 1 s after the push to
+    ``after_s`` after it); returns (that force or 0, the push time s). The push is an impulse (module docstring); the
     walker's aid, guidance included, acts throughout."""
     base = simulate_walk(dataclasses.replace(exp, duration_s=exp.settle + 3.0, settle_s=exp.settle))
     _, ev = _events_after(base)
@@ -630,7 +665,7 @@ def largest_push(exp: WalkExperiment, direction: float,
     for f in sorted(forces):
         run = simulate_walk(dataclasses.replace(exp, duration_s=t_push + after_s, settle_s=t_push + 1.0,
                                                 pushes=((t_push, direction * f, duration_s),)))  # fmt: skip
-        if not walks(run):
+        if not criterion(run):
             break
         best = float(f)
     return best, float(t_push)
