@@ -202,3 +202,37 @@ def test_non_finite_inputs_are_rejected():
         model.dynamics(x, np.zeros(16), np.full(9, np.nan))
     with pytest.raises(ValueError, match="fixed_trunk"):
         Gait2de(fixed_trunk=(0.0, 1.0))
+
+
+def test_the_fibre_compressive_element_stops_a_ce_short_of_zero_and_is_off_by_default():
+    """gait2de as published has no compressive element (the option off: its packed length is 0, every reference
+    vector unchanged, tests/test_body_reference.py). On (Millard et al. 2013's 0.5 Lceopt, 2 Fmax/Lceopt²), a fully
+    excited CE against a slack tendon still shortens above 0.5 Lceopt as before, but below it the element's force
+    turns it around before zero length: at 0.1 Lceopt the CE lengthens where without it it shortens at speed; its CE
+    Jacobian matches finite differences there."""
+    from nms_gym.body.params import S_KCOMP, S_LCMIN
+
+    off, on = Gait2de(), Gait2de(Gait2deParams.default().override({"muscle.fiber_compression": True}))
+    assert off.packed[S_LCMIN] == 0.0 and on.packed[S_LCMIN] == 0.5 and on.packed[S_KCOMP] == 2.0
+    x = np.zeros(layout.NSTATES)
+    x[1] = 1.0
+    x[layout.dof_index("R_hip")], x[layout.dof_index("R_knee")] = -0.5, -2.0  # hamstrings short: tendon slack
+    u = np.zeros(layout.NMUS)
+    ham = layout.MUSCLE_NAMES.index("R_Hamstrings")
+    x[layout.ACT.start + ham] = u[ham] = 1.0
+    x[layout.LCE] = off.equilibrium_lce(x[: layout.NDOF])
+    row = layout.LCE.start + ham
+    for lce in (0.8, 0.6):  # above the element: identical
+        x[row] = lce
+        assert on.dynamics(x, u).xdot[row] == off.dynamics(x, u).xdot[row]
+    x[row] = 0.1  # far shorter than the slack tendon allows: the CE would shorten on to zero without the element
+    v_off, v_on = off.dynamics(x, u).xdot[row], on.dynamics(x, u).xdot[row]
+    assert v_off < -1.0 and v_on > 0.0, (v_off, v_on)
+    h = 1e-6
+    xp, xm = x.copy(), x.copy()
+    xp[row] += h
+    xm[row] -= h
+    fd = (on.dynamics(xp, u).xdot[row] - on.dynamics(xm, u).xdot[row]) / (2 * h)
+    assert on.lce_jacobian_diagonal(x, u)[ham] == pytest.approx(fd, rel=1e-5)
+    with pytest.raises(ConfigError, match="compression_length"):
+        Gait2deParams.default().override({"muscle.compression_length": 1.2})

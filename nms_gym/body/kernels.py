@@ -57,7 +57,9 @@ from .params import (
     S_INER,
     S_K1,
     S_K2,
+    S_KCOMP,
     S_KPEE,
+    S_LCMIN,
     S_MASS,
     S_MU,
     S_PEELIN,
@@ -298,6 +300,8 @@ def _muscle_lanes(X, U, P, OUT, JD, want_jd, WS, nl):
     hc = hill_constants(P[S_A], P[S_GMAX], P[S_DAMP])
     i_w = 1.0 / P[S_W]
     kpee = P[S_KPEE]
+    lcmin = P[S_LCMIN]  # the compressive element (0: off, and every Lce in the domain is above it)
+    kcomp = P[S_KCOMP]
     vmax0 = P[S_VMAX]
     for i in range(NMUS):
         r = OFF_MUS + i * NMCOL
@@ -324,7 +328,10 @@ def _muscle_lanes(X, U, P, OUT, JD, want_jd, WS, nl):
             fpee, dfpee = pee_force(lce - peeslack, pee_lin, kpee)
             fiso, dfiso = force_length(lce, i_w)
             vmax = max_shortening_velocity(a, vmax0, vk, ek)
-            v, dv_dfce, dv_fiso = ce_velocity(fsee - fpee, a, fiso, dfiso, vmax, hc)
+            dc = lcmin - lce
+            short = dc > 0.0
+            fce = (fsee - fpee + kcomp * dc * dc) if short else (fsee - fpee)
+            v, dv_dfce, dv_fiso = ce_velocity(fce, a, fiso, dfiso, vmax, hc)
             force = fsee * fmax
             OUT[O_FORCE + i, b] = force
             WS[W_MOM + j0, b] += d0 * force
@@ -332,7 +339,8 @@ def _muscle_lanes(X, U, P, OUT, JD, want_jd, WS, nl):
             WS[W_MOM + j0 + 2, b] += d2 * force
             OUT[O_XDOT + _LCE0 + i, b] = v
             if want_jd:
-                JD[JD_DLCE + i, b] = dv_dfce * (dfsee - dfpee) + dv_fiso
+                dfce = (dfsee - dfpee - 2.0 * kcomp * dc) if short else (dfsee - dfpee)
+                JD[JD_DLCE + i, b] = dv_dfce * dfce + dv_fiso
                 JD[JD_DLM + i, b] = dv_dfce * (-dfsee * i_lceopt)  # dF_SEE/dLm = -dF_SEE/dLce / Lceopt
             OUT[O_XDOT + _ACT0 + i, b] = activation_rate(U[i, b], a, i_tact, i_tdeact)
 

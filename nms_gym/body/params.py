@@ -133,12 +133,23 @@ class MuscleShared:
     width: float
     t_act: float
     t_deact: float
+    # the fibre's compressive element (not in gait2de: off by default, the original's vectors unchanged): below
+    # compression_length (Lceopt) it resists shortening with compression_stiffness (compression_length - Lce)^2 Fmax
+    fiber_compression: bool = False
+    compression_length: float = 0.5
+    compression_stiffness: float = 2.0
 
     def __post_init__(self) -> None:
         _check_finite(self)
-        _check_positive(self, "hill_a", "vmax", "damping", "umax", "width", "t_act", "t_deact")
+        _check_positive(self, "hill_a", "vmax", "damping", "umax", "width", "t_act", "t_deact",
+                        "compression_stiffness")  # fmt: skip
         if self.gmax <= 1.0:
             raise ConfigError(f"MuscleShared.gmax: must exceed 1, got {self.gmax!r}")
+        if not isinstance(self.fiber_compression, bool):
+            raise ConfigError(f"MuscleShared.fiber_compression: expected true or false, got {self.fiber_compression!r}")
+        if not 0.0 < self.compression_length < 1.0:
+            raise ConfigError(f"MuscleShared.compression_length: expected a length in (0, 1) Lceopt (below the "
+                              f"optimum), got {self.compression_length!r}")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -288,6 +299,7 @@ S_CE_W = 51  # 1.0 = the integrator's W keeps the CE terms only even for a free 
 # ROS2-F, for comparison: tests and benchmarks set it in a copy of the packed parameters; 0.0 = ROS2-F, the default)
 S_AID = 52  # 10 entries (nms_gym.body.aid.NAID): the equilibrium aid's packed block, set by Gait2de(aid=...), not a
 # file parameter; all 0 = no aid (its level, the first entry, 0: the kernels skip the aid)
+S_LCMIN, S_KCOMP = 62, 63  # the fibre's compressive element: its length (Lceopt; 0 = off) and stiffness
 # muscle table (16 x NMCOL)
 M_FMAX, M_LCEOPT, M_PEESLACK, M_SEESLACK, M_L0, M_KSEE = range(6)
 M_D = 6  # 6 moment arms (R hip knee ankle L hip knee ankle)
@@ -310,6 +322,8 @@ def _pack(p: Gait2deParams) -> np.ndarray:
     v[S_A], v[S_GMAX], v[S_VMAX], v[S_VK], v[S_DAMP] = m.hill_a, m.gmax, m.vmax, m.vmax_activation_k, m.damping
     v[S_KPEE], v[S_SEELIN], v[S_PEELIN], v[S_W] = m.kpee, m.see_linear, m.pee_linear, m.width
     v[S_TACT], v[S_TDEACT] = m.t_act, m.t_deact
+    v[S_LCMIN] = m.compression_length if m.fiber_compression else 0.0
+    v[S_KCOMP] = m.compression_stiffness
     s = p.segments
     segs = (s.trunk, s.thigh, s.shank, s.foot, s.thigh, s.shank, s.foot)
     v[S_MASS : S_MASS + NSEG] = [g.mass for g in segs]

@@ -97,6 +97,9 @@ class ClosedLoop:
                  aid: AidParams | None = None):  # fmt: skip
         self.config = LoopConfig.hip_swing() if config is None else config
         aid = self.config.aid if aid is None else aid
+        if self.config.fiber_compression:
+            base = Gait2deParams.default() if body_params is None else body_params
+            body_params = base.override({"muscle.fiber_compression": True})
         self.body = Gait2de(body_params, fixed_trunk=self.config.fixed_trunk, ground_contact=self.config.ground_contact,
                             aid=aid)  # fmt: skip
         self.n_cpg = len(self.config.cpgs)

@@ -153,6 +153,9 @@ class LoopConfig:
     initial_trunk: tuple[float, float, float] | None = None
     initial_speeds: tuple[float, float, float, float, float, float, float, float, float] | None = None
     ground_contact: bool = True  # False: no ground (the seed paper's held-trunk swing "will not interact with ground")
+    # True: the muscles' fibre compressive element (nms_gym/body/gait2de.toml [muscle] fiber_compression), which keeps
+    # an excited CE against a slack tendon above zero length; False (default) = gait2de as published
+    fiber_compression: bool = False
     pd_calibration: str = ""  # PD impairment magnitudes calibrated on this network (nms_gym/impairments/calibrations)
     # The equilibrium aid on a free trunk (nms_gym.body.aid): a file's [aid] table overrides fields of the packaged
     # nms_gym/body/aid.toml (e.g. aid = 0.5); None (no table) = no aid
