@@ -584,3 +584,13 @@ def test_pd_v2_profiles_at_the_papers_command_meet_the_clinical_bands():
     for profile, (lo, hi) in (("mild", (-0.15, -0.10)), ("moderate", (-0.25, -0.15)), ("severe", (-0.30, -0.25))):
         rom = _grid_rom(f"nms_gym/HipSwing-PD-{profile}-v2", 3, 5000, 100, paper)["hip_rom_rad"].mean()
         assert lo <= rom / healthy - 1.0 <= hi, (profile, rom / healthy - 1.0)
+
+
+def test_a_bad_pd_calibration_is_named():
+    import gymnasium as gym
+
+    with pytest.raises(ValueError, match=r"pd_calibration: expected None .* 'hip_swing_v1_grid'\], got 'v9'"):
+        gym.make("nms_gym/HipSwing-v1", pd_calibration="v9")
+    env = gym.make("nms_gym/HipSwing-v1", impairments="moderate", pd_calibration="")  # magnitudes.toml itself
+    rig = next(i for i in env.unwrapped.engine.impairments if i.name == "rigidity")
+    assert rig.magnitudes.tonic == 0.07

@@ -18,10 +18,10 @@ its parameters in ``<name>.toml`` beside it) with:
 * its episode metrics (:meth:`Task.episode_metrics`).
 
 **Compiled hooks.** A task keeps its per-row arrays in a :class:`~nms_gym._structs.KernelStruct` (its *kernel state*:
-:func:`kernel_state_class` declares one) and names, in ``Task.kernels``, a :class:`TaskKernels` pair of compiled
-functions of **one row**; the engine loops over the rows and calls them (:func:`task_step`, :func:`task_observe`,
-resolved to the task's kernels at compile time by ``numba.extending.overload``, so the engine is never edited for a
-new task):
+:func:`~nms_gym._structs.struct_class` declares one) and names, in ``Task.kernels``, a :class:`TaskKernels` pair of
+compiled functions of **one row**; the engine loops over the rows and calls them (:func:`task_step`,
+:func:`task_observe`, resolved to the task's kernels at compile time by ``numba.extending.overload``, so the engine
+is never edited for a new task):
 
 * ``step(ks, st, i, action, prev_action, steps, terms) -> code``: row ``i`` after the closed loop advanced one control
   step — ``st`` the :class:`~nms_gym.loop.LoopState` (``st.t[i]`` the time at the end of the step), ``action`` /
