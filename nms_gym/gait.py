@@ -94,6 +94,7 @@ __all__ = [
     "gait_metrics",
     "gait_reference",
     "normalise_cycles",
+    "push_off_and_landing",
     "reference_curves",
 ]
 
@@ -590,6 +591,22 @@ def _overlap(a0: float, a1: float, starts: np.ndarray, ends: np.ndarray) -> floa
 
 def _mean(values: list[float]) -> float:
     return float(np.mean(values)) if values else math.nan
+
+
+def push_off_and_landing(rec: GaitRecording, ev: GaitEvents) -> dict[str, float]:
+    """The ankle's plantarflexion at toe-off (``ankle_plantarflexion_toe_off_deg``, + = plantarflexed; gait2de's ankle
+    angle is + for dorsiflexion) and the knee's flexion at heel strike (``knee_flexion_heel_strike_deg``, + = flexed;
+    gait2de's knee angle is − for flexion), means over both feet's events; NaN without joint angles or events."""
+    ankles, knees = [], []
+    if rec.joint_angles is not None:
+        for foot, side in ((ev.right, 0), (ev.left, 1)):
+            ja = rec.joint_angles[:, 3 * side : 3 * side + 3]
+            for to in foot.toe_offs:
+                ankles.append(-np.degrees(np.interp(to, rec.t, ja[:, 2])))
+            for hs in foot.heel_strikes:
+                knees.append(-np.degrees(np.interp(hs, rec.t, ja[:, 1])))
+    return {"ankle_plantarflexion_toe_off_deg": float(np.mean(ankles)) if ankles else math.nan,
+            "knee_flexion_heel_strike_deg": float(np.mean(knees)) if knees else math.nan}  # fmt: skip
 
 
 def gait_metrics(

@@ -59,6 +59,15 @@ def as_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     return arr.astype(np.float64, copy=False)
 
 
+def _episode_end_info(engine: Engine, row: int, terminated: bool) -> dict[str, Any]:
+    """Row ``row``'s episode end (:meth:`~nms_gym.engine.Engine.end_info`), its ``termination`` kept only when the
+    episode terminated (a truncation is Gymnasium's ``truncated``, not a reason)."""
+    end = engine.end_info(row)
+    if not terminated:
+        del end["termination"]
+    return end
+
+
 def _check_initial_noise(initial_noise: Any) -> None:
     if initial_noise is None:
         return
@@ -175,10 +184,7 @@ class NmsEnv(gym.Env):
         """What the last info of an episode adds (:meth:`~nms_gym.engine.Engine.end_info`): the episode metrics as
         ``clinical_<name>``, and, when it ``terminated``, ``termination`` (the reason) and ``failure`` where there is
         one."""
-        end = self._engine.end_info(0)
-        if not terminated:
-            del end["termination"]
-        return end
+        return _episode_end_info(self._engine, 0, terminated)
 
     def set_next_aid(self, aid: float) -> None:
         """The equilibrium aid's level (in [0, 1]) of the next episodes (from the next reset on; a curriculum's
@@ -406,10 +412,7 @@ class NmsVectorEnv(VectorEnv):
         ending = np.flatnonzero(done) if done.any() else ()
         extras = {}
         for i in ending:  # the episode's end: termination reason, failure message, episode metrics
-            end = eng.end_info(i)
-            if not terminated[i]:
-                del end["termination"]
-            extras[i] = end
+            extras[i] = _episode_end_info(eng, i, bool(terminated[i]))
         final: dict[str, Any] = {}
         if mode == AutoresetMode.SAME_STEP:
             for i in ending:  # (Gymnasium's own layout: final_obs an object array, final_info a dict of arrays)

@@ -32,7 +32,7 @@ from .._limits import check_recording
 from ..body import layout
 from ..body.aid import AidParams, aid_loads, aid_work
 from ..body.kernels import NOUT as BODY_NOUT
-from ..gait import GaitEvents, GaitRecording, detect_events, gait_metrics, gait_reference
+from ..gait import GaitEvents, GaitRecording, detect_events, gait_metrics, gait_reference, push_off_and_landing
 from ..loop import ClosedLoop, LoopConfig
 from ..neural import MLRCommand
 from ..neural.command import COMMAND
@@ -291,8 +291,9 @@ def walk_metrics(run: WalkRun) -> dict[str, float]:
       the vertical GRF's peaks (the maxima of the first and second half of each stance), correlations with result21;
     * the vertical GRF's shape (:func:`grf_shape`): ``grf_valley_bw``, the mean of each stance's minimum between its
       two peaks (BW), and ``grf_second_peak_pct_stance``, where in the stance the second peak is (%);
-    * push-off and landing (:func:`joint_events`): ``ankle_plantarflexion_toe_off_deg`` (+ = plantarflexed) and
-      ``knee_flexion_heel_strike_deg`` (+ = flexed), means over the toe-offs and heel strikes of both feet;
+    * push-off and landing: ``ankle_plantarflexion_toe_off_deg`` (+ = plantarflexed) and
+      ``knee_flexion_heel_strike_deg`` (+ = flexed), means over the toe-offs and heel strikes of both feet
+      (:func:`nms_gym.gait.push_off_and_landing`, as the walking task's episode metrics);
     * the aid's share (:func:`aid_shares`): its work and positive work per stride, ``harness_impulse_pct_bw`` (the
       harness's vertical impulse in % of the body weight's), ``guidance_impulse_n_s_per_stride`` (the horizontal
       guidance's net impulse, + forward: a tow) and ``guidance_positive_work_j_per_stride``,
@@ -319,7 +320,7 @@ def walk_metrics(run: WalkRun) -> dict[str, float]:
         if k in m:
             values[k] = m[k]
     values.update(grf_shape(rec, ev))
-    values.update(joint_events(rec, ev))
+    values.update(push_off_and_landing(rec, ev))
     hs = ev.right.heel_strikes
     hs = hs[(hs >= t[0]) & (hs <= t[-1])]
     if aid is not None and aid.aid > 0:
@@ -354,21 +355,6 @@ def grf_shape(rec: GaitRecording, ev: GaitEvents) -> dict[str, float]:
             where.append(float(100.0 * (ts[i2] - hs) / (to - hs)))
     return {"grf_valley_bw": float(np.mean(valleys)) if valleys else math.nan,
             "grf_second_peak_pct_stance": float(np.mean(where)) if where else math.nan}  # fmt: skip
-
-
-def joint_events(rec: GaitRecording, ev: GaitEvents) -> dict[str, float]:
-    """Push-off and landing: the ankle's plantarflexion at toe-off (deg, + plantarflexed; gait2de's ankle angle is +
-    for dorsiflexion) and the knee's flexion at heel strike (deg, + flexed; gait2de's knee angle is − for flexion),
-    means over both feet's events (NaN without joint angles or events)."""
-    if rec.joint_angles is None:
-        return {"ankle_plantarflexion_toe_off_deg": math.nan, "knee_flexion_heel_strike_deg": math.nan}
-    ankles, knees = [], []
-    for foot, side in ((ev.right, 0), (ev.left, 1)):
-        q = rec.joint_angles[:, 3 * side : 3 * side + 3]
-        ankles += [-math.degrees(float(np.interp(to, rec.t, q[:, 2]))) for to in foot.toe_offs]
-        knees += [-math.degrees(float(np.interp(hs, rec.t, q[:, 1]))) for hs in foot.heel_strikes]
-    return {"ankle_plantarflexion_toe_off_deg": float(np.mean(ankles)) if ankles else math.nan,
-            "knee_flexion_heel_strike_deg": float(np.mean(knees)) if knees else math.nan}  # fmt: skip
 
 
 def aid_shares(t: np.ndarray, xs: np.ndarray, aid: AidParams, body: Any, heel_strikes: np.ndarray) -> dict[str, float]:

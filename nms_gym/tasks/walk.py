@@ -54,7 +54,7 @@ from .._structs import struct_class
 from ..body import layout
 from ..body.aid import aid_trunk_loads, pack_aid
 from ..body.kernels import NJD, NOUT, O_GRF, O_STICK, dyn_one
-from ..gait import GaitRecording, detect_events, gait_metrics, gait_reference
+from ..gait import GaitRecording, detect_events, gait_metrics, gait_reference, push_off_and_landing
 from ..loop import LoopConfig, LoopState
 from ..loop.closed_loop import PARALLEL_MIN_ROWS
 from ..neural.command import COMMAND
@@ -507,15 +507,7 @@ def walk_trace_metrics(trace: np.ndarray, dt: float, settle_s: float, body_mass:
     for name in EPISODE_METRIC_NAMES:
         if name in m:
             out[name] = float(m[name])
-    ankles, knees = [], []
-    for foot, side in ((ev.right, 0), (ev.left, 1)):
-        ja = rec.joint_angles[:, 3 * side : 3 * side + 3]
-        for to in foot.toe_offs:
-            ankles.append(-np.degrees(np.interp(to, tt, ja[:, 2])))
-        for hs in foot.heel_strikes:
-            knees.append(-np.degrees(np.interp(hs, tt, ja[:, 1])))
-    out["ankle_plantarflexion_toe_off_deg"] = float(np.mean(ankles)) if ankles else math.nan
-    out["knee_flexion_heel_strike_deg"] = float(np.mean(knees)) if knees else math.nan
+    out.update(push_off_and_landing(rec, ev))
     span = tt[-1] - tt[0]
     if span > 0:
         fx, fy, mz, pw = (tr[:, TR_AID + j] for j in range(4))
